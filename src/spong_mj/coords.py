@@ -1,0 +1,97 @@
+"""The one mapping between the paper's coordinates and MuJoCo's qpos/qvel.
+
+Paper (Spong 1995, Fig. 1): q1 is the angle of link 1 from the horizontal,
+counter-clockwise positive, so the hanging rest is q1 = -pi/2 and the upright
+equilibrium q1 = pi/2; q2 is the elbow angle of link 2 relative to link 1.
+
+MuJoCo (`models/acrobot.xml`): both hinges turn about -y, the joint zero is the
+hanging rest and the links lie in the x-z plane with z up.  Hence
+
+    q1_paper = qpos[0] - pi/2,  q2_paper = qpos[1],  dq_paper = qvel.
+
+The offset is constant, so velocities, the mass matrix, the bias forces and the
+elbow torque are the same numbers in both coordinates.
+
+The state vector used throughout is x = (q1, q2, dq1, dq2) in paper coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from spong_mj.params import InputError
+from spong_mj.xp import namespace
+
+# qpos = q_paper + QPOS_OFFSET
+QPOS_OFFSET = (math.pi / 2, 0.0)
+UPRIGHT = (math.pi / 2, 0.0)  # paper coordinates
+HANGING = (-math.pi / 2, 0.0)
+
+
+def paper_to_mujoco(x):
+    """x = (q1, q2, dq1, dq2) in paper coordinates -> (qpos, qvel)."""
+    xp = namespace(x)
+    x = xp.asarray(x)
+    qpos = x[..., :2] + xp.asarray(QPOS_OFFSET, dtype=x.dtype)
+    return qpos, x[..., 2:]
+
+
+def mujoco_to_paper(qpos, qvel):
+    """(qpos, qvel) of the MuJoCo model -> x = (q1, q2, dq1, dq2), paper coordinates."""
+    xp = namespace(qpos, qvel)
+    qpos = xp.asarray(qpos)
+    q = qpos - xp.asarray(QPOS_OFFSET, dtype=qpos.dtype)
+    return xp.concatenate([q, xp.asarray(qvel, dtype=qpos.dtype)], axis=-1)
+
+
+def wrap(angle):
+    """Angle wrapped to [-pi, pi)."""
+    xp = namespace(angle)
+    return (angle + xp.pi) % (2 * xp.pi) - xp.pi
+
+
+def upright_error(x):
+    """Deviation from upright x* = (pi/2, 0, 0, 0), angles wrapped: the LQR state of eq. (24)."""
+    xp = namespace(x)
+    return xp.stack(
+        [wrap(x[..., 0] - UPRIGHT[0]), wrap(x[..., 1]), x[..., 2], x[..., 3]], axis=-1
+    )
+
+
+def parse_state(text: str, name: str = "--x0") -> np.ndarray:
+    """Parse 'q1,q2,dq1,dq2' (paper coordinates, rad and rad/s); 'pi' is understood."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 4:
+        raise InputError(f"{name} expects 4 comma-separated numbers q1,q2,dq1,dq2, got {text!r}")
+    values = []
+    for part in parts:
+        try:
+            values.append(float(eval_number(part)))
+        except ValueError:
+            raise InputError(f"{name}: {part!r} is not a number (q1,q2,dq1,dq2)") from None
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{name} must be finite, got {text!r}")
+    return np.asarray(values)
+
+
+def eval_number(text: str) -> float:
+    """A float, also written with pi: '1.5', '-pi/2', 'pi', '0.5*pi'."""
+    t = text.strip().lower().replace(" ", "")
+    sign = 1.0
+    if t.startswith("-"):
+        sign, t = -1.0, t[1:]
+    if "pi" in t:
+        head, _, tail = t.partition("pi")
+        factor = 1.0
+        if head:
+            if not head.endswith("*"):
+                raise ValueError(text)
+            factor = float(head[:-1])
+        if tail:
+            if not tail.startswith("/"):
+                raise ValueError(text)
+            factor /= float(tail[1:])
+        return sign * factor * math.pi
+    return sign * float(t)

@@ -1,0 +1,210 @@
+"""`python -m spong_mj.validate`: the MuJoCo model against the analytic eqs. (1)-(2) and the paper.
+
+Prints the parameters, the agreement of mass matrix and bias forces (MuJoCo C,
+MJX and the analytic model) over random states, a passive trajectory simulated
+by MuJoCo's RK4 and by an independent adaptive integration of eqs. (1)-(2), and
+the linearization and LQR gain beside the paper's printed eqs. (25)-(28).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from spong_mj import analytic
+from spong_mj.cli import Parser, positive_float, positive_int, run, table
+from spong_mj.lqr import PAPER_A, PAPER_B, PAPER_K, linearize_analytic, linearize_mujoco, lqr_design
+from spong_mj.model import AcrobotModel, load_model, terms_at
+from spong_mj.params import PAPER_TABLE1, PARAM_DOCS, parse_assignment
+
+PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest
+
+
+def random_states(n: int, seed: int) -> np.ndarray:
+    """n states: angles uniform in [-pi, pi), rates uniform in [-10, 10) rad/s."""
+    rng = np.random.default_rng(seed)
+    return np.concatenate([rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-10, 10, (n, 2))], axis=1)
+
+
+def relative_error(got: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Per-sample ||got - ref|| / ||ref|| over the trailing axes."""
+    axes = tuple(range(1, ref.ndim))
+    return np.sqrt(((got - ref) ** 2).sum(axes)) / np.sqrt((ref**2).sum(axes))
+
+
+def dynamics_agreement(model: AcrobotModel, states: np.ndarray) -> dict[str, float]:
+    """Max relative error of M and h + phi: MuJoCo C vs analytic, and MJX (float64) vs MuJoCo C."""
+    import jax
+    import jax.numpy as jnp
+
+    from spong_mj.model import import_mjx, mjx_terms, put_mjx
+
+    c = model.params.lumped()
+    data = model.make_data()
+    mujoco_terms = [terms_at(model, data, x) for x in states]
+    M_c = np.stack([m for m, _ in mujoco_terms])
+    b_c = np.stack([b for _, b in mujoco_terms])
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError("dynamics_agreement compares MJX in float64: enable jax_enable_x64 first")
+    mx = put_mjx(model)
+    dx = import_mjx().make_data(mx)
+    M_j, b_j = jax.jit(jax.vmap(lambda x: mjx_terms(mx, dx, x)))(jnp.asarray(states))
+    M_j, b_j = np.asarray(M_j), np.asarray(b_j)
+    return {
+        "mass_matrix_max_rel_error": float(relative_error(M_c, analytic.mass_matrix(c, states)).max()),
+        "bias_max_rel_error": float(relative_error(b_c, analytic.bias(c, states)).max()),
+        "mjx_mass_matrix_max_rel_error": float(relative_error(M_j, M_c).max()),
+        "mjx_bias_max_rel_error": float(relative_error(b_j, b_c).max()),
+    }
+
+
+def passive_trajectories(model: AcrobotModel, x0: np.ndarray, duration: float, dt: float):
+    """Passive motion (tau = 0) by MuJoCo's RK4 (mj_step) and by scipy's DOP853 at rtol = atol = 1e-12.
+
+    Returns (t, x_mujoco, x_reference), each x of shape (n + 1, 4), paper coordinates.
+    """
+    import mujoco
+    from scipy.integrate import solve_ivp
+
+    from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
+
+    n = int(round(duration / dt))
+    mj = model.mj
+    saved = (mj.opt.timestep, mj.opt.integrator)
+    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
+    try:
+        data = mujoco.MjData(mj)
+        data.qpos[:], data.qvel[:] = paper_to_mujoco(x0)
+        out = np.empty((n + 1, 4))
+        out[0] = x0
+        for k in range(n):
+            mujoco.mj_step(mj, data)
+            out[k + 1] = mujoco_to_paper(data.qpos, data.qvel)
+    finally:
+        mj.opt.timestep, mj.opt.integrator = saved
+    t = np.arange(n + 1) * dt
+    c = model.params.lumped()
+    ref = solve_ivp(
+        lambda _t, x: analytic.forward_dynamics(c, x, 0.0), (0.0, t[-1]), x0,
+        method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t,
+    )
+    return t, out, ref.y.T
+
+
+def report(model: AcrobotModel, n_states: int, seed: int, duration: float) -> dict:
+    """Everything `validate` prints, as a JSON-ready dict."""
+    params = model.params
+    agreement = dynamics_agreement(model, random_states(n_states, seed))
+    dt = 1e-3
+    t, x_mj, x_ref = passive_trajectories(model, PASSIVE_START, duration, dt)
+    c = params.lumped()
+    energy_mj = analytic.total_energy(c, x_mj)
+    A, B = linearize_analytic(params)
+    A_fd, B_fd = linearize_mujoco(model, dt=dt, eps=1e-5)
+    design = lqr_design(A, B)
+    paper_design = lqr_design(PAPER_A, PAPER_B)
+    return {
+        "model": model.source,
+        "model_sha256": model.sha256,
+        "params": params.as_dict(),
+        "table1": PAPER_TABLE1.as_dict(),
+        "strong_inertial_coupling": {"holds": params.strong_inertial_coupling,
+                                     "margin": params.coupling_margin},
+        "armature": list(model.armature),
+        "damping": list(model.damping),
+        "n_states": n_states,
+        **agreement,
+        "passive": {
+            "x0": PASSIVE_START.tolist(), "duration": duration, "dt": dt, "integrator": "RK4",
+            "reference": "scipy solve_ivp DOP853, rtol=atol=1e-12",
+            "max_angle_error": float(np.abs(x_mj[:, :2] - x_ref[:, :2]).max()),
+            "max_rate_error": float(np.abs(x_mj[:, 2:] - x_ref[:, 2:]).max()),
+            "energy_drift": float(np.abs(energy_mj - energy_mj[0]).max()),
+        },
+        "A": A.tolist(), "B": B.tolist(), "A_fd": A_fd.tolist(), "B_fd": B_fd.tolist(),
+        "fd_max_abs_error": float(max(np.abs(A - A_fd).max(), np.abs(B - B_fd).max())),
+        "K": design.K.tolist(), "S": design.S.tolist(),
+        "poles": [[float(p.real), float(p.imag)] for p in design.poles],
+        "paper": {"A": PAPER_A.tolist(), "B": PAPER_B.tolist(), "K": PAPER_K.tolist(),
+                  "K_from_printed_A_B": paper_design.K.tolist()},
+    }
+
+
+def _rel(ours: float, paper: float) -> float:
+    return (ours - paper) / paper if paper else float("nan")
+
+
+def format_report(r: dict) -> str:
+    p, t1 = r["params"], r["table1"]
+    out = [f"Model {r['model']} (sha256 {r['model_sha256'][:12]})", "", "Parameters (read back from the compiled model)"]
+    out.append(table(["name", "model", "Table 1", "meaning"],
+                     [[k, p[k], t1[k], PARAM_DOCS[k]] for k in PARAM_DOCS]))
+    sic = r["strong_inertial_coupling"]
+    out.append(f"strong inertial coupling I2 > m2 lc2 (l1 - lc2): {'holds' if sic['holds'] else 'FAILS'}"
+               f" (margin {sic['margin']:.4g} kg m^2)")
+    if any(r["armature"]) or any(r["damping"]):
+        out.append(f"note: armature {r['armature']} and damping {r['damping']} are not in eqs. (1)-(2);"
+                   " the analytic model leaves them out")
+    out += ["", f"Dynamics terms at {r['n_states']} random states (max relative error, 2-norm)"]
+    out.append(table(["quantity", "MuJoCo C vs analytic", "MJX float64 vs MuJoCo C"], [
+        ["mass matrix D(q)", r["mass_matrix_max_rel_error"], r["mjx_mass_matrix_max_rel_error"]],
+        ["bias h + phi", r["bias_max_rel_error"], r["mjx_bias_max_rel_error"]],
+    ]))
+    ps = r["passive"]
+    out += ["", f"Passive trajectory, {ps['duration']:g} s from x0 = {np.round(ps['x0'], 4).tolist()}:"
+            f" MuJoCo {ps['integrator']} dt = {ps['dt']:g} s vs {ps['reference']}"]
+    out.append(table(["max |angle error| [rad]", "max |rate error| [rad/s]", "MuJoCo energy drift [J]"],
+                     [[ps["max_angle_error"], ps["max_rate_error"], ps["energy_drift"]]]))
+    out += ["", "Linearization at upright, x = (q1 - pi/2, q2, dq1, dq2), u = tau (eqs. 24-26)"]
+    A, A_fd, B, B_fd = (np.asarray(r[k]) for k in ("A", "A_fd", "B", "B_fd"))
+    PA, PB = np.asarray(r["paper"]["A"]), np.asarray(r["paper"]["B"])
+    rows = [[f"A[{i},{j}]", A[i, j], A_fd[i, j], PA[i, j], f"{100 * _rel(A[i, j], PA[i, j]):+.2f} %"]
+            for i in (2, 3) for j in (0, 1)]
+    rows += [[f"B[{i}]", B[i], B_fd[i], PB[i], f"{100 * _rel(B[i], PB[i]):+.2f} %"] for i in (2, 3)]
+    out.append(table(["entry", "analytic", "MuJoCo FD", "paper", "analytic vs paper"], rows))
+    out.append(f"(other entries: 0 or 1 as in eq. (25); max |analytic - FD| = {r['fd_max_abs_error']:.2e})")
+    out += ["", "LQR, Q = I, R = 1, u = -K x (eqs. 27-28)"]
+    K, PK, PKab = (np.asarray(v) for v in (r["K"], r["paper"]["K"], r["paper"]["K_from_printed_A_B"]))
+    out.append(table(["gain", "from Table 1", "paper eq. (28)", "Table 1 vs paper", "LQR of paper's A, B"],
+                     [[f"K[{i}]", K[i], PK[i], f"{100 * _rel(K[i], PK[i]):+.2f} %", PKab[i]] for i in range(4)]))
+    poles = ", ".join(f"{re:.4g}{im:+.4g}j" if im else f"{re:.4g}" for re, im in r["poles"])
+    out.append(f"closed-loop poles of A - BK: {poles}")
+    ab_ours = np.concatenate([A[2:, :2].ravel(), B[2:]])
+    ab_paper = np.concatenate([PA[2:, :2].ravel(), PB[2:]])
+    ab_rel = np.abs(ab_ours / ab_paper - 1).max()
+    k_rel = np.abs(K / PK - 1).max()
+    kab_rel = np.abs(PKab / PK - 1).max()
+    out.append(f"These parameters give A, B up to {100 * ab_rel:.2f} % and K up to {100 * k_rel:.2f} % away from the"
+               f" printed values; the LQR of the printed A, B matches the printed K to {100 * kab_rel:.3f} %.")
+    return "\n".join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="python -m spong_mj.validate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                        help=f"override a parameter, repeatable; names: {', '.join(PARAM_DOCS)}")
+    parser.add_argument("--states", type=positive_int, default=1000, help="random states to compare (default 1000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
+    parser.add_argument("--duration", type=positive_float, default=10.0, help="passive trajectory length [s] (default 10)")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    args = parser.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    overrides = dict(parse_assignment(s) for s in args.overrides)
+    model = load_model(args.model, overrides)
+    result = report(model, args.states, args.seed, args.duration)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(format_report(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.validate", main))
