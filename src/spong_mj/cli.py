@@ -78,3 +78,75 @@ def _fmt(v: object) -> str:
             return f"{v:.6g}"
         return f"{v:.3e}"
     return str(v)
+
+
+# --- options shared by simulate, render and sweep -------------------------------------------
+
+DEFAULT_X0 = "-pi/2+0.1,0,0,0"  # paper coordinates: 0.1 rad from the hanging rest
+
+
+def add_model_args(parser: argparse.ArgumentParser) -> None:
+    from spong_mj.params import PARAM_DOCS
+
+    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                        help=f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})")
+
+
+def load_model_from_args(args):
+    from spong_mj.model import load_model
+    from spong_mj.params import parse_assignment
+
+    return load_model(args.model, dict(parse_assignment(s) for s in args.overrides))
+
+
+def add_controller_args(parser: argparse.ArgumentParser, gains: bool = True) -> None:
+    """--controller, its gains (None: the law's documented default), capture, switch, limits."""
+    from spong_mj.controllers import FEEDBACK, LAWS, REFERENCES
+
+    g = parser.add_argument_group("controller")
+    g.add_argument("--controller", choices=LAWS, default="pfl1",
+                   help="pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"
+                        " lqr: balance only (default pfl1)")
+    if gains:
+        for name, doc in (("kp", "proportional gain of Sigma1/Sigma2"), ("kd", "derivative gain of Sigma1/Sigma2"),
+                          ("alpha", "Sigma2 reference amplitude [rad]"), ("k1", "energy law: q2 gain"),
+                          ("k2", "energy law: dq2 gain"), ("k3", "energy law: energy-pumping gain")):
+            g.add_argument(f"--{name}", type=nonnegative_float if name == "k3" else positive_float,
+                           help=f"{doc} (default: the controller's documented setting)")
+    g.add_argument("--reference", choices=REFERENCES, default="atan",
+                   help="Sigma2 reference shape q2d = alpha f(dq1): atan (eq. 34), sat or sgn (default atan)")
+    g.add_argument("--q1-des", type=finite_float, default=math.pi / 2, help="Sigma1 target q1 [rad] (default pi/2)")
+    g.add_argument("--capture", default="30",
+                   help="capture region: RHO or lyapunov:RHO (x~'Sx~ < RHO) or box:ANGLE,RATE (default 30)")
+    g.add_argument("--release", type=positive_float, default=math.inf,
+                   help="switch back to swing-up when x~'Sx~ exceeds this (default: never)")
+    g.add_argument("--no-switch", action="store_true", help="never hand over to the LQR")
+    g.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m] (default none)")
+    g.add_argument("--feedback", choices=FEEDBACK, default="continuous",
+                   help="continuous: torque re-evaluated at each RK4 stage (default); zoh: held over each step")
+
+
+def controller_from_args(args, law: str | None = None):
+    from spong_mj.controllers import Capture, ControllerConfig
+
+    law = law or args.controller
+    capture = Capture.parse(args.capture)
+    import dataclasses as _dc
+
+    capture = _dc.replace(capture, release=args.release)
+    gains = {n: getattr(args, n) for n in ("kp", "kd", "alpha", "k1", "k2", "k3")
+             if getattr(args, n, None) is not None}
+    return ControllerConfig.for_law(
+        law, **gains, reference=args.reference, q1_des=args.q1_des, capture=capture,
+        switch=not args.no_switch, torque_limit=args.torque_limit, feedback=args.feedback,
+    )
+
+
+def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
+    g = parser.add_argument_group("simulation")
+    g.add_argument("--duration", type=positive_float, default=duration, help=f"simulated time [s] (default {duration:g})")
+    g.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
+    g.add_argument("--x0", default=DEFAULT_X0,
+                   help="initial state q1,q2,dq1,dq2 in paper coordinates, 'pi' allowed"
+                        f" (default {DEFAULT_X0}: 0.1 rad from the hanging rest)")

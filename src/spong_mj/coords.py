@@ -77,21 +77,25 @@ def parse_state(text: str, name: str = "--x0") -> np.ndarray:
 
 
 def eval_number(text: str) -> float:
-    """A float, also written with pi: '1.5', '-pi/2', 'pi', '0.5*pi'."""
-    t = text.strip().lower().replace(" ", "")
-    sign = 1.0
-    if t.startswith("-"):
-        sign, t = -1.0, t[1:]
-    if "pi" in t:
-        head, _, tail = t.partition("pi")
-        factor = 1.0
-        if head:
-            if not head.endswith("*"):
-                raise ValueError(text)
-            factor = float(head[:-1])
-        if tail:
-            if not tail.startswith("/"):
-                raise ValueError(text)
-            factor /= float(tail[1:])
-        return sign * factor * math.pi
-    return sign * float(t)
+    """A number written as arithmetic of literals and pi: '1.5', '-pi/2', '-pi/2+0.1', '0.5*pi'."""
+    import ast
+    import operator
+
+    ops = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+           ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+    def ev(node):
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.BinOp) and type(node.op) in ops:
+            return ops[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in ops:
+            return ops[type(node.op)](ev(node.operand))
+        raise ValueError(text)
+
+    try:
+        return ev(ast.parse(text.strip().lower(), mode="eval").body)
+    except (SyntaxError, ZeroDivisionError, RecursionError):
+        raise ValueError(text) from None

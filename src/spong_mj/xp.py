@@ -14,7 +14,11 @@ import numpy as np
 
 def namespace(*arrays):
     """jax.numpy if any argument (or pytree leaf) is a JAX array, else numpy."""
-    for leaf in jax.tree_util.tree_leaves(arrays):
-        if isinstance(leaf, jax.Array):
+    for a in arrays:
+        if isinstance(a, jax.Array):
+            return jnp
+        if isinstance(a, (tuple, list, dict)) and any(
+            isinstance(leaf, jax.Array) for leaf in jax.tree_util.tree_leaves(a)
+        ):
             return jnp
     return np

@@ -1,0 +1,143 @@
+"""Result files: trajectories and gain maps, with their metadata, written atomically.
+
+Every file carries a JSON string under the key `meta` (configuration, parameters,
+integrator, dtype, versions, model hash, git revision, ...).  Writes go to a
+temporary file in the same folder and are renamed into place, so a file that
+exists is complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from spong_mj.params import InputError
+
+TRAJECTORY_ARRAYS = ("t", "q1", "q2", "dq1", "dq2", "tau", "mode", "energy")
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path, suffix: str) -> Iterator[Path]:
+    """A temporary path beside `path`; renamed onto it when the block succeeds."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
+    """Refuse an output path that cannot be written, before any work is done."""
+    path = Path(path)
+    if path.suffix not in suffixes:
+        raise InputError(f"output {path} must end in {' or '.join(suffixes)}")
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create folder {parent} for {path}: {exc.strerror}") from None
+    if path.is_dir():
+        raise InputError(f"output {path} is a folder")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"output folder {parent} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise InputError(f"output {path} exists and is not writable")
+    return path
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
+    """Write arrays and meta (as JSON under 'meta') to path atomically."""
+    path = Path(path)
+    with atomic_path(path, ".npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, meta=np.asarray(json.dumps(meta, default=_json_default)), **arrays)
+    return path
+
+
+def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"cannot read {path}: {exc}") from None
+    return arrays, meta
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def save_trajectory(path: str | Path, traj) -> Path:
+    """A `rollout.Trajectory` as .npz: arrays t, q1, q2, dq1, dq2, tau, mode, energy and meta."""
+    v = traj.verdict
+    meta = dict(traj.meta)
+    meta["verdict"] = {k: (None if isinstance(val, float) and np.isnan(val) else val)
+                       for k, val in ((k, np.asarray(x).item()) for k, x in v._asdict().items())}
+    arrays = {"t": traj.t, "q1": traj.q1, "q2": traj.q2, "dq1": traj.dq1, "dq2": traj.dq2,
+              "tau": traj.tau, "mode": traj.mode, "energy": traj.energy}
+    return save_npz(path, arrays, meta)
+
+
+def load_trajectory(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    arrays, meta = load_npz(path)
+    missing = [k for k in TRAJECTORY_ARRAYS if k not in arrays]
+    if missing:
+        raise InputError(f"{path} is not a spong_mj trajectory: missing arrays {', '.join(missing)}")
+    return arrays, meta
+
+
+def provenance() -> dict:
+    """Package versions, device, git revision and host: what every result records."""
+    import importlib.metadata as md
+
+    import jax
+
+    versions = {}
+    for name in ("spong_mj", "mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "control"):
+        try:
+            versions[name] = md.version(name)
+        except md.PackageNotFoundError:
+            versions[name] = None
+    devices = jax.devices()
+    return {
+        "versions": versions,
+        "python": platform.python_version(),
+        "device": {"platform": devices[0].platform, "kind": devices[0].device_kind, "count": len(devices)},
+        "host": platform.node(),
+        "git_revision": git_revision(),
+    }
+
+
+def git_revision() -> str | None:
+    """The source checkout's commit (with '-dirty' if modified), or None outside git."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return rev + ("-dirty" if dirty else "")

@@ -1,0 +1,351 @@
+"""Closed-loop rollouts: a lax.scan on MJX (or the analytic model) and an mj_step loop on MuJoCo C.
+
+Both integrate with classic RK4 at a fixed dt and apply the supervised elbow
+torque of `spong_mj.controllers`, computed from the simulator's own mass matrix
+and bias forces at the current state:
+
+- feedback 'zoh': the torque is computed once per step and held over it (a
+  digital controller; MuJoCo's `ctrl` semantics).  MuJoCo C uses mj_step with
+  its RK4 integrator; MJX uses the same four RK4 stages written out here.
+- feedback 'continuous': the torque is re-evaluated from the state at each of
+  the four RK4 stages (the paper's continuous-time feedback).  MuJoCo C runs
+  its own forward-dynamics stages (mj_fwdPosition ... mj_fwdConstraint) with the
+  stage's ctrl; MJX evaluates its terms at each stage.
+
+Samples k = 0..n_steps are the states at t = k dt with the supervisor's mode and
+the torque applied from them; their metrics fold into `spong_mj.metrics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from spong_mj import analytic, controllers, metrics
+from spong_mj.controllers import ControllerConfig, Gains, Law, Nominal, compile_controller
+from spong_mj.coords import mujoco_to_paper
+from spong_mj.metrics import SuccessRule, Verdict
+from spong_mj.model import AcrobotModel, has_passive_forces, import_mjx, mass_and_bias, mjx_terms, put_mjx, set_state
+from spong_mj.params import AcrobotParams, InputError, Lumped
+
+ENGINES = ("mujoco", "mjx", "analytic")
+
+
+class Plant(NamedTuple):
+    """The simulated plant of a JAX rollout: MJX model and data template (None for the
+    analytic engine) and the plant's own lumped constants (for its energy)."""
+
+    mx: object
+    dx: object
+    lumped: Lumped
+
+
+class Engine(NamedTuple):
+    """Static choice of dynamics: 'mjx' or 'analytic'; passive: whether MJX needs its passive stage."""
+
+    name: str
+    passive: bool = False
+
+
+class Sensing(NamedTuple):
+    """Static description of what the controller sees: state `delay` steps old, plus noise if `noisy`."""
+
+    delay: int = 0
+    noisy: bool = False
+
+
+def plant_terms(engine: Engine, plant: Plant, x):
+    """(M, h + phi) of the plant at x (paper coordinates)."""
+    if engine.name == "mjx":
+        return mjx_terms(plant.mx, plant.dx, x, with_passive=engine.passive)
+    return analytic.mass_matrix(plant.lumped, x), analytic.bias(plant.lumped, x)
+
+
+def state_derivative(M, b, x, tau):
+    xp = jnp if isinstance(x, jax.Array) else np
+    return xp.concatenate([x[..., 2:], analytic.accelerations(M, b, tau)], axis=-1)
+
+
+def rk4_combine(x, dt, k1, k2, k3, k4):
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+# --- JAX rollout ----------------------------------------------------------------------
+
+
+class Carry(NamedTuple):
+    x: object
+    mode: object
+    tally: metrics.Tally
+    history: object  # (delay, 4) past states, oldest first; (0, 4) without delay
+
+
+def rollout(
+    engine: Engine, law: Law, rule: SuccessRule, n_steps: int, dt: float, record: bool,
+    plant: Plant, gains: Gains, nominal: Nominal, x0,
+    sensing: Sensing = Sensing(), noise_sigma=0.0, key=None, controller_plant: Plant | None = None,
+):
+    """One closed-loop rollout of n_steps RK4 steps from x0 (paper coordinates).
+
+    Returns (Verdict, trajectory), trajectory = (x, tau, mode, energy) per sample
+    k = 0..n_steps when `record`, else None.  Pure: jit/vmap it at the call site.
+    With sensing (delay/noise) the controller evaluates its torque once per step
+    at the sensed state with `controller_plant`'s terms (default: the plant's).
+    """
+    x0 = jnp.asarray(x0)
+    dtype = x0.dtype
+    sensed = sensing.delay > 0 or sensing.noisy
+    if sensed and law.feedback != "zoh":
+        raise ValueError("delay and observation noise model a sampled controller: use feedback 'zoh'")
+    own_model = controller_plant is not None
+    controller_model = controller_plant if own_model else plant
+
+    def control(x, mode_prev, k, history):
+        """Mode and torque at sample k; also (M, b) of the plant at x and the new history."""
+        M, b = plant_terms(engine, plant, x)
+        if sensing.delay:
+            y, history = history[0], jnp.concatenate([history[1:], x[None]], axis=0)
+        else:
+            y = x
+        if sensing.noisy:
+            y = y + noise_sigma * jax.random.normal(jax.random.fold_in(key, k), (4,), dtype)
+        Mc, bc = plant_terms(engine, controller_model, y) if (sensed or own_model) else (M, b)
+        mode = controllers.next_mode(mode_prev, y, law, gains, nominal)
+        tau = controllers.torque(Mc, bc, y, mode, law, gains, nominal)
+        return mode, tau, M, b, history
+
+    def stage(xs, mode, tau):
+        Ms, bs = plant_terms(engine, plant, xs)
+        if law.feedback == "continuous":
+            Mc, bc = plant_terms(engine, controller_model, xs) if own_model else (Ms, bs)
+            tau = controllers.torque(Mc, bc, xs, mode, law, gains, nominal)
+        return state_derivative(Ms, bs, xs, tau)
+
+    def sample(carry: Carry, k):
+        mode, tau, M, b, history = control(carry.x, carry.mode, k, carry.history)
+        energy = analytic.total_energy(plant.lumped, carry.x)
+        tally = metrics.observe(carry.tally, k, carry.x, mode, tau, energy, rule)
+        return mode, tau, M, b, history, energy, tally
+
+    def body(carry: Carry, k):
+        x = carry.x
+        mode, tau, M, b, history, energy, tally = sample(carry, k)
+        k1 = state_derivative(M, b, x, tau)
+        k2 = stage(x + 0.5 * dt * k1, mode, tau)
+        k3 = stage(x + 0.5 * dt * k2, mode, tau)
+        k4 = stage(x + dt * k3, mode, tau)
+        x_next = rk4_combine(x, dt, k1, k2, k3, k4).astype(dtype)
+        out = (x, tau, mode, energy) if record else None
+        return Carry(x_next, mode, tally, history), out
+
+    mode0 = jnp.asarray(controllers.initial_mode(law), jnp.int32)
+    history = jnp.broadcast_to(x0, (sensing.delay, 4)).astype(dtype)
+    carry = Carry(x0, mode0, metrics.start(x0, mode0), history)
+    carry, traj = jax.lax.scan(body, carry, jnp.arange(n_steps, dtype=jnp.int32))
+    mode, tau, _, _, _, energy, tally = sample(carry, jnp.int32(n_steps))
+    verdict = metrics.finish(tally, n_steps, dt, rule)
+    if record:
+        traj = tuple(jnp.concatenate([a, b[None]], axis=0) for a, b in zip(traj, (carry.x, tau, mode, energy)))
+    return verdict, traj
+
+
+rollout_jit = jax.jit(rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing"))
+
+
+def cast_floats(tree, dtype):
+    """Cast every floating-point leaf (NumPy, JAX or Python float) of a pytree to dtype."""
+    dtype = jnp.dtype(dtype)
+
+    def cast(a):
+        if isinstance(a, (float, int)) and not isinstance(a, bool):
+            return jnp.asarray(a, dtype) if isinstance(a, float) else a
+        if hasattr(a, "dtype") and jnp.issubdtype(a.dtype, jnp.floating):
+            return jnp.asarray(a, dtype)
+        return a
+
+    return jax.tree_util.tree_map(cast, tree)
+
+
+def check_dtype(dtype) -> jnp.dtype:
+    dtype = jnp.dtype(dtype)
+    if dtype not in (jnp.float32, jnp.float64):
+        raise InputError(f"dtype must be float32 or float64, got {dtype}")
+    if dtype == jnp.float64 and not jax.config.jax_enable_x64:
+        raise InputError("float64 needs JAX's x64 mode: set JAX_ENABLE_X64=1 or jax.config.update('jax_enable_x64', True)")
+    return dtype
+
+
+def make_plant(engine: str, model: AcrobotModel | None, params: AcrobotParams, dtype) -> tuple[Engine, Plant]:
+    """Engine and plant data for a JAX rollout (engine 'mjx' needs the MuJoCo model)."""
+    if engine == "mjx":
+        mx = put_mjx(model, dtype)
+        dx = cast_floats(import_mjx().make_data(mx), dtype)
+        eng = Engine("mjx", passive=has_passive_forces(model.mj))
+        return eng, Plant(mx, dx, cast_floats(params.lumped(), dtype))
+    if engine == "analytic":
+        return Engine("analytic"), Plant(None, None, cast_floats(params.lumped(), dtype))
+    raise InputError(f"engine {engine!r} is not a JAX engine; allowed: mjx, analytic")
+
+
+# --- trajectories and the simulate() API ----------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """A closed-loop run: samples at t = k dt, k = 0..n (paper coordinates)."""
+
+    t: np.ndarray
+    x: np.ndarray  # (n + 1, 4): q1, q2, dq1, dq2
+    tau: np.ndarray
+    mode: np.ndarray
+    energy: np.ndarray
+    verdict: Verdict
+    meta: dict
+
+    q1 = property(lambda self: self.x[:, 0])
+    q2 = property(lambda self: self.x[:, 1])
+    dq1 = property(lambda self: self.x[:, 2])
+    dq2 = property(lambda self: self.x[:, 3])
+
+    @property
+    def captured(self) -> bool:
+        return bool(self.verdict.captured)
+
+    def switch_times(self) -> np.ndarray:
+        """Times at which the mode changed (swing-up -> balance and back)."""
+        idx = np.nonzero(np.diff(self.mode) != 0)[0] + 1
+        return self.t[idx]
+
+
+def steps_for(duration: float, dt: float) -> int:
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration must be a finite number > 0 s, got {duration!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise InputError(f"dt must be a finite number > 0 s, got {dt!r}")
+    n = int(round(duration / dt))
+    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
+        raise InputError(f"duration {duration:g} s must be a whole multiple of dt {dt:g} s")
+    return n
+
+
+def check_state(x0, name: str = "x0") -> np.ndarray:
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+        raise InputError(f"{name} must be 4 finite numbers (q1, q2, dq1, dq2), got {x0.tolist()}")
+    return x0
+
+
+def simulate(
+    model: AcrobotModel, config: ControllerConfig, x0, duration: float, dt: float = 1e-3,
+    engine: str = "mujoco", rule: SuccessRule = SuccessRule(), controller_params: AcrobotParams | None = None,
+    dtype=None,
+) -> Trajectory:
+    """Run `config` on the model for `duration` s from x0 (paper coordinates).
+
+    engine: 'mujoco' (MuJoCo C, float64), 'mjx' or 'analytic' (JAX; dtype float64
+    by default where x64 is on).  controller_params: the controller's model
+    (default: the model's own parameters).
+    """
+    if engine not in ENGINES:
+        raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
+    n_steps = steps_for(duration, dt)
+    x0 = check_state(x0)
+    ctrl_params = controller_params or model.params
+    law, gains, nominal = compile_controller(config, ctrl_params, model.torque_range)
+    meta = {
+        "engine": engine, "controller": config.as_dict(), "description": config.describe(),
+        "x0": x0.tolist(), "duration": duration, "dt": dt, "integrator": "RK4",
+        "feedback": config.feedback, "success_rule": dataclasses.asdict(rule),
+        "params": model.params.as_dict(), "controller_params": ctrl_params.as_dict(),
+        "model": model.source, "model_sha256": model.sha256,
+        "K": np.asarray(nominal.K).tolist(), "S": np.asarray(nominal.S).tolist(),
+        "e_top": float(analytic.upright_energy(model.params.lumped())),
+    }
+    if engine == "mujoco":
+        x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule)
+        meta["dtype"] = "float64"
+    else:
+        dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
+        eng, plant = make_plant(engine, model, model.params, dtype)
+        verdict, (x, tau, mode, energy) = rollout_jit(
+            eng, law, rule, n_steps, dt, True, plant, cast_floats(gains, dtype), cast_floats(nominal, dtype),
+            jnp.asarray(x0, dtype),
+        )
+        x, tau, mode, energy = (np.asarray(a) for a in (x, tau, mode, energy))
+        verdict = Verdict(*(np.asarray(v) for v in verdict))
+        meta["dtype"] = str(jnp.dtype(dtype))
+    t = np.arange(n_steps + 1) * dt
+    return Trajectory(t=t, x=x, tau=tau, mode=mode, energy=energy, verdict=verdict, meta=meta)
+
+
+# --- MuJoCo C rollout ---------------------------------------------------------------
+
+
+def simulate_mujoco(
+    model: AcrobotModel, law: Law, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
+    rule: SuccessRule,
+):
+    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict."""
+    mj = model.mj
+    saved = (mj.opt.timestep, mj.opt.integrator)
+    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
+    data = mujoco.MjData(mj)
+    c = model.params.lumped()
+    xs = np.empty((n_steps + 1, 4))
+    taus = np.empty(n_steps + 1)
+    modes = np.empty(n_steps + 1, dtype=np.int32)
+    energies = np.empty(n_steps + 1)
+    mode = np.int32(controllers.initial_mode(law))
+    tally = metrics.start(np.asarray(x0, dtype=float), mode)
+    gear = model.torque_per_ctrl
+
+    def accel(xs_, tau_):
+        """MuJoCo's forward dynamics at state xs_ (stages already run) with elbow torque tau_."""
+        data.ctrl[0] = tau_ / gear
+        mujoco.mj_fwdActuation(mj, data)
+        mujoco.mj_fwdAcceleration(mj, data)
+        mujoco.mj_fwdConstraint(mj, data)
+        return np.concatenate([xs_[2:], data.qacc])
+
+    def stage(xs_, mode_, tau_):
+        set_state(mj, data, xs_)
+        if law.feedback == "continuous":
+            M_, b_ = mass_and_bias(mj, data)
+            tau_ = float(controllers.torque(M_, b_, xs_, mode_, law, gains, nominal))
+        return accel(xs_, tau_)
+
+    try:
+        x = np.asarray(x0, dtype=float)
+        for k in range(n_steps + 1):
+            set_state(mj, data, x)
+            M, b = mass_and_bias(mj, data)
+            mode = np.int32(controllers.next_mode(mode, x, law, gains, nominal))
+            tau = float(controllers.torque(M, b, x, mode, law, gains, nominal))
+            energy = float(analytic.total_energy(c, x))
+            xs[k], taus[k], modes[k], energies[k] = x, tau, mode, energy
+            tally = metrics.observe(tally, np.int32(k), x, mode, tau, energy, rule)
+            if k == n_steps:
+                break
+            if bool(tally.diverged):
+                xs[k + 1:], taus[k + 1:], modes[k + 1:], energies[k + 1:] = np.nan, np.nan, mode, np.nan
+                break
+            if law.feedback == "zoh":
+                data.ctrl[0] = tau / gear
+                mujoco.mj_step(mj, data)
+                x = mujoco_to_paper(data.qpos.copy(), data.qvel.copy())
+            else:
+                k1 = accel(x, tau)
+                k2 = stage(x + 0.5 * dt * k1, mode, tau)
+                k3 = stage(x + 0.5 * dt * k2, mode, tau)
+                k4 = stage(x + dt * k3, mode, tau)
+                x = rk4_combine(x, dt, k1, k2, k3, k4)
+    finally:
+        mj.opt.timestep, mj.opt.integrator = saved
+    verdict = metrics.finish(tally, n_steps, dt, rule)
+    return xs, taus, modes, energies, Verdict(*(np.asarray(v) for v in verdict))
