@@ -1,0 +1,45 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from spong_mj.figures import main, orbit_levels, separatrix_level, zero_dynamics_integral
+from spong_mj import analytic
+
+
+def test_zero_dynamics_integral_is_conserved_by_eq23(params):
+    """H is a first integral of eq. (23): dH/dt = 0 along its flow."""
+    c = params.lumped()
+    rng = np.random.default_rng(3)
+    eta = rng.uniform(-4, 4, (50, 2))
+    flow = analytic.zero_dynamics(c, eta)
+    h = 1e-6
+    dH_dq = (zero_dynamics_integral(c, eta[:, 0] + h, eta[:, 1]) - zero_dynamics_integral(c, eta[:, 0] - h, eta[:, 1])) / (2 * h)
+    dH_dv = (zero_dynamics_integral(c, eta[:, 0], eta[:, 1] + h) - zero_dynamics_integral(c, eta[:, 0], eta[:, 1] - h)) / (2 * h)
+    np.testing.assert_allclose(dH_dq * flow[:, 0] + dH_dv * flow[:, 1], 0, atol=1e-5)
+    assert separatrix_level(c) == pytest.approx(zero_dynamics_integral(c, 0.0, 0.0))
+
+
+def test_orbit_classification_matches_motion(model):
+    """kp = 16 (H > H_sep) keeps rotating link 2; kp = 30 (H < H_sep) oscillates about pi."""
+    levels = orbit_levels(model, np.array([16.0, 30.0]), [8.0])
+    assert levels[0, 0] > 0 > levels[0, 1]
+
+
+def test_all_figures_are_written(tmp_path):
+    assert main(["--out", str(tmp_path)]) == 0
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert [p.name for p in pngs] == ["fig2_zero_dynamics.png", "fig3_4_orbit_vs_kp.png", "fig3_sigma1_kp16_kd8.png",
+                                      "fig4_sigma1_kp20_kd8.png", "fig5_sigma1_swing_up.png", "fig6_sigma2_swing_up.png",
+                                      "fig7_energy.png"]
+    for png in pngs:
+        img = np.asarray(Image.open(png).convert("L"), dtype=float)
+        assert img.shape[0] > 300 and img.shape[1] > 500
+        assert img.std() > 10, f"{png.name} looks blank"
+
+
+def test_unknown_figure_is_refused():
+    proc = subprocess.run([sys.executable, "-m", "spong_mj.figures", "--only", "fig9"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "unknown figure 'fig9'" in proc.stderr and "Traceback" not in proc.stderr
