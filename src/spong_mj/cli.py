@@ -11,7 +11,28 @@ from spong_mj.params import InputError
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message (no usage dump) and exit status 2."""
+    """argparse with a one-line error message (no usage dump) and exit status 2.
+
+    A value that starts with '-' (--x0 -pi/2,0,0,0 or --kp -5:5:3) is taken as the
+    option's value rather than as an unknown option.
+    """
+
+    def parse_args(self, args=None, namespace=None):
+        args = list(sys.argv[1:] if args is None else args)
+        takes_value = {s for a in self._actions if a.option_strings and a.nargs is None
+                       and not isinstance(a, (argparse._StoreTrueAction, argparse._StoreFalseAction))
+                       for s in a.option_strings}
+        glued, i = [], 0
+        while i < len(args):
+            tok = args[i]
+            if tok in takes_value and i + 1 < len(args) and args[i + 1].startswith("-") \
+                    and args[i + 1] not in self._option_string_actions:
+                glued.append(f"{tok}={args[i + 1]}")
+                i += 2
+                continue
+            glued.append(tok)
+            i += 1
+        return super().parse_args(glued, namespace)
 
     def error(self, message: str):  # noqa: D401 - argparse API
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")

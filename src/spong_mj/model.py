@@ -279,12 +279,28 @@ def import_mjx():
     return mjx
 
 
-def put_mjx(model: AcrobotModel, dtype=None):
-    """The MJX model (JAX implementation), floating-point leaves cast to dtype if given."""
+def physics_only(model: AcrobotModel) -> mujoco.MjModel:
+    """The model without geoms, sites, cameras and lights: the same dynamics (explicit
+    inertials), with nothing for kinematics to place that the controller never reads."""
+    try:
+        spec = mujoco.MjSpec.from_string(model.xml)
+        for element in (*spec.geoms, *spec.sites, *spec.cameras, *spec.lights):
+            spec.delete(element)
+        return spec.compile()
+    except ValueError:  # e.g. assets referenced by relative paths: keep the full model
+        return model.mj
+
+
+def put_mjx(model: AcrobotModel, dtype=None, strip: bool = True):
+    """The MJX model (JAX implementation), floating-point leaves cast to dtype if given.
+
+    strip: build it from `physics_only(model)` (same M and bias, less kinematics work).
+    """
     import jax
     import jax.numpy as jnp
+
     mjx = import_mjx()
-    mx = mjx.put_model(model.mj, impl="jax")
+    mx = mjx.put_model(physics_only(model) if strip else model.mj, impl="jax")
     if dtype is not None:
         dtype = jnp.dtype(dtype)
         mx = jax.tree_util.tree_map(

@@ -33,6 +33,9 @@ def atomic_path(path: Path, suffix: str) -> Iterator[Path]:
     tmp = Path(tmp)
     try:
         yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -141,3 +144,55 @@ def git_revision() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return rev + ("-dirty" if dirty else "")
+
+
+MAP_ARRAYS = ("captured", "t_capture", "final_error", "peak_torque", "peak_energy", "n_captures", "status")
+
+
+def save_map(path: str | Path, coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray], meta: dict) -> Path:
+    """A gain map: coordinates (1-D, one per axis, in axis order), arrays over those axes, meta.
+
+    .npz: the coordinates and arrays as named arrays, meta as a JSON string under 'meta'
+    (the axis order under meta['axes']).  .nc: a netCDF (classic, via xarray's scipy
+    backend) Dataset with the same names and the JSON string as attribute 'meta'.
+    """
+    path = Path(path)
+    meta = {**meta, "axes": list(coords)}
+    if path.suffix == ".nc":
+        import xarray as xr
+
+        dims = tuple(coords)
+        ds = xr.Dataset({k: (dims, np.asarray(v)) for k, v in arrays.items()},
+                        coords={k: np.asarray(v) for k, v in coords.items()},
+                        attrs={"meta": json.dumps(meta, default=_json_default)})
+        with atomic_path(path, ".nc") as tmp:
+            ds.to_netcdf(tmp, engine="scipy")
+        return path
+    return save_npz(path, {**coords, **arrays}, meta)
+
+
+def load_map(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
+    """(coords, arrays, meta) of a gain map written by save_map (.npz or .nc)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"file not found: {path}")
+    if path.suffix == ".nc":
+        import xarray as xr
+
+        try:
+            with xr.open_dataset(path, engine="scipy") as ds:
+                meta = json.loads(ds.attrs["meta"])
+                coords = {k: ds[k].values for k in meta["axes"]}
+                arrays = {k: ds[k].values for k in ds.data_vars}
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"cannot read {path} as a spong_mj gain map: {exc}") from None
+    else:
+        data, meta = load_npz(path)
+        if "axes" not in meta:
+            raise InputError(f"{path} is not a spong_mj gain map (no 'axes' in its meta)")
+        coords = {k: data[k] for k in meta["axes"]}
+        arrays = {k: v for k, v in data.items() if k not in coords}
+    missing = [k for k in MAP_ARRAYS if k not in arrays]
+    if missing:
+        raise InputError(f"{path} is not a spong_mj gain map: missing arrays {', '.join(missing)}")
+    return coords, arrays, meta

@@ -90,6 +90,7 @@ def rollout(
     engine: Engine, law: Law, rule: SuccessRule, n_steps: int, dt: float, record: bool,
     plant: Plant, gains: Gains, nominal: Nominal, x0,
     sensing: Sensing = Sensing(), noise_sigma=0.0, key=None, controller_plant: Plant | None = None,
+    unroll: int = 1,
 ):
     """One closed-loop rollout of n_steps RK4 steps from x0 (paper coordinates).
 
@@ -97,6 +98,7 @@ def rollout(
     k = 0..n_steps when `record`, else None.  Pure: jit/vmap it at the call site.
     With sensing (delay/noise) the controller evaluates its torque once per step
     at the sensed state with `controller_plant`'s terms (default: the plant's).
+    unroll: RK4 steps per iteration of the scan loop (lets XLA fuse several steps).
     """
     x0 = jnp.asarray(x0)
     dtype = x0.dtype
@@ -147,7 +149,7 @@ def rollout(
     mode0 = jnp.asarray(controllers.initial_mode(law), jnp.int32)
     history = jnp.broadcast_to(x0, (sensing.delay, 4)).astype(dtype)
     carry = Carry(x0, mode0, metrics.start(x0, mode0), history)
-    carry, traj = jax.lax.scan(body, carry, jnp.arange(n_steps, dtype=jnp.int32))
+    carry, traj = jax.lax.scan(body, carry, jnp.arange(n_steps, dtype=jnp.int32), unroll=unroll)
     mode, tau, _, _, _, energy, tally = sample(carry, jnp.int32(n_steps))
     verdict = metrics.finish(tally, n_steps, dt, rule)
     if record:
@@ -155,7 +157,9 @@ def rollout(
     return verdict, traj
 
 
-rollout_jit = jax.jit(rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing"))
+rollout_jit = jax.jit(
+    rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing", "unroll")
+)
 
 
 def cast_floats(tree, dtype):

@@ -1,0 +1,177 @@
+"""Batches of closed-loop rollouts: one jit(vmap(rollout)) over cells, sharded over all local devices.
+
+A cell is one rollout; what varies from cell to cell (`mapped`) is any of the
+controller's numbers (kp, kd, alpha, k1, k2, k3, rho = the capture level), the
+initial state x0, the simulated plant's parameters (the controller keeps its
+nominal model) and the noise seed.  Everything else (the MJX model, K, S, the
+other gains) is closed over and broadcast.  Varied plant parameters are written
+into the MJX model inside the vmapped function, so vmap gives exactly those
+model fields a batch axis (the in_axes of the model pytree) and leaves the rest
+of the model unbatched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from spong_mj.controllers import ControllerConfig, compile_controller
+from spong_mj.metrics import SuccessRule, Verdict
+from spong_mj.model import AcrobotModel
+from spong_mj.params import AcrobotParams, InputError, lumped_constants
+from spong_mj.rollout import Plant, Sensing, cast_floats, check_dtype, make_plant, rollout, steps_for
+
+GAIN_AXES = {"kp": "kp", "kd": "kd", "alpha": "alpha", "k1": "k1", "k2": "k2", "k3": "k3", "rho": "capture_level"}
+PLANT_AXES = ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g")  # l2 does not enter eqs. (1)-(2)
+
+
+def plant_with_params(plant: Plant, model: AcrobotModel, values: Mapping[str, object]) -> Plant:
+    """The plant with some physical parameters replaced (floats or traced scalars).
+
+    MJX fields: body_mass, body_ipos (lc along -z), body_inertia (about the hinge
+    axis y), body_pos of link2 (l1) and opt.gravity; the lumped constants follow.
+    """
+    p = {**model.params.as_dict(), **values}
+    lumped = lumped_constants(p["m1"], p["m2"], p["l1"], p["lc1"], p["lc2"], p["I1"], p["I2"], p["g"])
+    lumped = jax.tree_util.tree_map(lambda v: jnp.asarray(v, plant.lumped.g.dtype), lumped)
+    if plant.mx is None:
+        return plant._replace(lumped=lumped)
+    mx = plant.mx
+    dtype = mx.body_mass.dtype
+    b1, b2 = (mujoco.mj_name2id(model.mj, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("link1", "link2"))
+    as_f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    updates = {}
+    mass, ipos, inertia, pos = mx.body_mass, mx.body_ipos, mx.body_inertia, mx.body_pos
+    for body, m, lc, inert in ((b1, "m1", "lc1", "I1"), (b2, "m2", "lc2", "I2")):
+        if m in values:
+            mass = mass.at[body].set(as_f(values[m]))
+        if lc in values:
+            ipos = ipos.at[body, 2].set(-as_f(values[lc]))
+        if inert in values:
+            inertia = inertia.at[body, 1].set(as_f(values[inert]))
+    if "l1" in values:
+        pos = pos.at[b2, 2].set(-as_f(values["l1"]))
+    updates.update(body_mass=mass, body_ipos=ipos, body_inertia=inertia, body_pos=pos)
+    mx = mx.replace(**updates)
+    if "g" in values:
+        mx = mx.tree_replace({"opt.gravity": mx.opt.gravity.at[2].set(-as_f(values["g"]))})
+    return plant._replace(mx=mx, lumped=lumped)
+
+
+@dataclasses.dataclass(frozen=True)
+class CellSpec:
+    """What a batch maps: names of gain axes, plant parameters, and whether x0 / a seed vary."""
+
+    gains: tuple[str, ...] = ()
+    plant: tuple[str, ...] = ()
+    x0: bool = False
+    seed: bool = False
+
+    def names(self) -> tuple[str, ...]:
+        return self.gains + self.plant + (("x0",) if self.x0 else ()) + (("seed",) if self.seed else ())
+
+
+class BatchRunner:
+    """Runs batches of cells: `runner(inputs)` with inputs[name] of shape (B,) ((B, 4) for x0).
+
+    The batch is padded to a multiple of the device count and sharded across all
+    local JAX devices along its only axis.
+    """
+
+    def __init__(
+        self, model: AcrobotModel, config: ControllerConfig, cells: CellSpec, *, duration: float, dt: float = 1e-3,
+        x0=None, engine: str = "mjx", dtype="float32", rule: SuccessRule = SuccessRule(),
+        noise_sigma: float = 0.0, delay: int = 0, unroll: int = 1, controller_params: AcrobotParams | None = None,
+    ):
+        for name in cells.gains:
+            if name not in GAIN_AXES:
+                raise InputError(f"cannot map {name!r}; gain axes: {', '.join(GAIN_AXES)}")
+        for name in cells.plant:
+            if name not in PLANT_AXES:
+                raise InputError(f"cannot vary plant parameter {name!r}; allowed: {', '.join(PLANT_AXES)}")
+        if (noise_sigma or delay) and config.feedback != "zoh":
+            raise InputError("--obs-noise and --delay model a sampled controller: use --feedback zoh")
+        if delay < 0 or not math.isfinite(noise_sigma) or noise_sigma < 0:
+            raise InputError(f"delay must be >= 0 steps and noise sigma >= 0, got {delay}, {noise_sigma}")
+        self.dtype = check_dtype(dtype)
+        self.cells = cells
+        self.n_steps = steps_for(duration, dt)
+        self.dt = dt
+        nominal_params = controller_params or model.params
+        law, gains, nominal = compile_controller(config, nominal_params, model.torque_range)
+        self.law, self.rule = law, rule
+        eng, plant = make_plant(engine, model, model.params, self.dtype)
+        base_gains = cast_floats(gains, self.dtype)
+        nominal = cast_floats(nominal, self.dtype)
+        x0_fixed = None if x0 is None else jnp.asarray(x0, self.dtype)
+        sensing = Sensing(delay=int(delay), noisy=noise_sigma > 0)
+        own_model = bool(cells.plant) or controller_params is not None
+        controller_plant = make_plant(engine, model, nominal_params, self.dtype)[1] if own_model else None
+        sigma = jnp.asarray(noise_sigma, self.dtype)
+        n_steps = self.n_steps
+
+        def cell(values: dict) -> Verdict:
+            g = base_gains._replace(**{GAIN_AXES[k]: values[k] for k in cells.gains})
+            p = plant_with_params(plant, model, {k: values[k] for k in cells.plant}) if cells.plant else plant
+            key = jax.random.PRNGKey(values["seed"]) if cells.seed else jax.random.PRNGKey(0)
+            start = values["x0"] if cells.x0 else x0_fixed
+            verdict, _ = rollout(eng, law, rule, n_steps, dt, False, p, g, nominal, start, sensing=sensing,
+                                 noise_sigma=sigma, key=key, controller_plant=controller_plant, unroll=unroll)
+            return verdict
+
+        self._fn = jax.jit(jax.vmap(cell))
+        self.devices = jax.devices()
+        mesh = jax.sharding.Mesh(np.asarray(self.devices), ("cells",))
+        self._sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("cells"))
+
+    @property
+    def steps_per_cell(self) -> int:
+        return self.n_steps
+
+    def pad(self, size: int) -> int:
+        """The padded batch size actually run for `size` cells."""
+        n = len(self.devices)
+        return -(-size // n) * n
+
+    def _device_inputs(self, inputs: Mapping[str, np.ndarray]) -> dict:
+        names = self.cells.names()
+        missing = [n for n in names if n not in inputs]
+        if missing:
+            raise ValueError(f"batch inputs missing {missing}")
+        size = len(inputs[names[0]])
+        padded = self.pad(size)
+        out = {}
+        for name in names:
+            a = np.asarray(inputs[name])
+            if padded > size:
+                a = np.concatenate([a, np.repeat(a[-1:], padded - size, axis=0)])
+            dtype = jnp.uint32 if name == "seed" else self.dtype
+            out[name] = jax.device_put(jnp.asarray(a, dtype), self._sharding)
+        return out
+
+    def compile(self, size: int):
+        """Compile for batches of `size` cells (returns the compiled executable)."""
+        names = self.cells.names()
+        shapes = {n: jax.ShapeDtypeStruct((self.pad(size), 4) if n == "x0" else (self.pad(size),),
+                                          jnp.uint32 if n == "seed" else self.dtype, sharding=self._sharding)
+                  for n in names}
+        return self._fn.lower(shapes).compile()
+
+    def __call__(self, inputs: Mapping[str, np.ndarray], compiled=None) -> dict[str, np.ndarray]:
+        names = self.cells.names()
+        size = len(np.asarray(inputs[names[0]])) if names else 1
+        fn = compiled or self._fn
+        verdict = fn(self._device_inputs(inputs))
+        return {k: np.asarray(v)[:size] for k, v in verdict._asdict().items()}
+
+
+def grid_inputs(axes: Mapping[str, Sequence[float]]) -> dict[str, np.ndarray]:
+    """The cartesian product of named axes, flattened in C order: {name: (n_cells,)}."""
+    grids = np.meshgrid(*[np.asarray(v, float) for v in axes.values()], indexing="ij")
+    return {name: g.ravel() for name, g in zip(axes, grids)}
