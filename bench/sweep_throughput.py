@@ -163,11 +163,14 @@ def main() -> int:
     ap.add_argument("--feedback", default="zoh", choices=("zoh", "continuous"))
     ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     ap.add_argument("--max-seconds", type=float, default=20.0, help="skip larger batches once a run takes longer")
+    ap.add_argument("--matmul-precision", default="highest", choices=("highest", "default"),
+                    help="jax_default_matmul_precision (highest keeps float32 matmuls out of TF32)")
     ap.add_argument("--json", help="write the results here")
     args = ap.parse_args()
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    jax.config.update("jax_default_matmul_precision", "highest")
+    if args.matmul_precision == "highest":
+        jax.config.update("jax_default_matmul_precision", "highest")
     dtype = jnp.dtype(args.dtype)
     steps = args.steps or (2000 if args.gpu else 500)
     if args.batches:
@@ -184,7 +187,8 @@ def main() -> int:
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    print(f"device: {device}; CPU: {cpu} x {os.cpu_count()}; jax {jax.__version__}; {args.dtype}; "
+    print(f"device: {device}; CPU: {cpu} x {os.cpu_count()}; jax {jax.__version__}; {args.dtype}"
+          f" (matmul precision {args.matmul_precision}); "
           f"{args.feedback} feedback; {steps} steps per rollout", flush=True)
     rows = []
     for variant in args.variants.split(","):

@@ -135,14 +135,30 @@ def rollout(
         tally = metrics.observe(carry.tally, k, carry.x, mode, tau, energy, rule)
         return mode, tau, M, b, history, energy, tally
 
+    def later_stages(x, k1, mode, tau):
+        """x after one RK4 step given its first stage k1."""
+        if engine.name != "mjx":
+            k2 = stage(x + 0.5 * dt * k1, mode, tau)
+            k3 = stage(x + 0.5 * dt * k2, mode, tau)
+            k4 = stage(x + dt * k3, mode, tau)
+            return rk4_combine(x, dt, k1, k2, k3, k4)
+
+        # MJX: stages 2-4 as a loop, so that the MJX graph is compiled once, not three times
+        # (same arithmetic, in the same order, as rk4_combine)
+        def one(carry, coef):
+            k_prev, acc = carry
+            k = stage(x + coef[0] * dt * k_prev, mode, tau)
+            return (k, acc + coef[1] * k), None
+
+        coefs = jnp.asarray([[0.5, 2.0], [0.5, 2.0], [1.0, 1.0]], dtype)
+        (_, acc), _ = jax.lax.scan(one, (k1, k1), coefs)
+        return x + (dt / 6.0) * acc
+
     def body(carry: Carry, k):
         x = carry.x
         mode, tau, M, b, history, energy, tally = sample(carry, k)
         k1 = state_derivative(M, b, x, tau)
-        k2 = stage(x + 0.5 * dt * k1, mode, tau)
-        k3 = stage(x + 0.5 * dt * k2, mode, tau)
-        k4 = stage(x + dt * k3, mode, tau)
-        x_next = rk4_combine(x, dt, k1, k2, k3, k4).astype(dtype)
+        x_next = later_stages(x, k1, mode, tau).astype(dtype)
         out = (x, tau, mode, energy) if record else None
         return Carry(x_next, mode, tally, history), out
 

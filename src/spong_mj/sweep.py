@@ -298,6 +298,7 @@ def run_map(config: SweepConfig, out: Path, progress: bool = True, log=print) ->
     """Run (or resume) the map of `config`, write it to `out`; returns (coords, arrays, meta)."""
     import jax
 
+    t_start = time.perf_counter()
     if config.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     # MJX in float32 on GPUs: keep matrix products out of TF32 (MJX vs MuJoCo C pitfall)
@@ -331,7 +332,6 @@ def run_map(config: SweepConfig, out: Path, progress: bool = True, log=print) ->
     manifest = {"fingerprint": config.fingerprint(), "model_sha256": plant_model.sha256, "n_cells": n_cells,
                 "chunk": chunk}
     done = _open_partial(partial, manifest, log)
-    t_start = time.perf_counter()
     t_compile = time.perf_counter()
     compiled = runner.compile(chunk) if len(done) < n_chunks else None
     t_compile = time.perf_counter() - t_compile
