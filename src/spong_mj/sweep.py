@@ -241,14 +241,21 @@ def config_from_mapping(values: dict[str, Any], source: str) -> SweepConfig:
         if key in ("kp", "kd", "alpha", "k1", "k2", "k3", "rho"):
             kw[key] = parse_axis(v, key)
         elif key == "x0":
-            kw[key] = tuple(parse_state(v) if isinstance(v, str) else parse_state(",".join(map(str, v))))
+            kw[key] = tuple(float(a) for a in (parse_state(v) if isinstance(v, str) else parse_state(",".join(map(str, v)))))
         elif key in ("set", "plant_set"):
             items = [v] if isinstance(v, str) else list(v)
             kw[key] = tuple(parse_assignment(s) for s in items)
         elif key == "vary":
             items = [v] if isinstance(v, str) else list(v)
             kw[key] = tuple(parse_vary(s) for s in items)
-        elif key in ("release", "torque_limit", "duration", "dt", "window", "tol", "hold_tol", "obs_noise"):
+        elif key in ("release", "torque_limit"):  # inf: none
+            try:
+                kw[key] = float(v)
+            except (TypeError, ValueError):
+                raise InputError(f"--{key.replace('_', '-')}: {v!r} is not a number") from None
+            if math.isnan(kw[key]):
+                raise InputError(f"--{key.replace('_', '-')}: {v!r} is not a number")
+        elif key in ("duration", "dt", "window", "tol", "hold_tol", "obs_noise"):
             kw[key] = _number(v, key.replace("_", "-"))
         elif key in ("chunk", "delay", "noise_samples", "unroll"):
             if isinstance(v, bool) or not isinstance(v, (int, str)) or not str(v).lstrip("-").isdigit():
@@ -269,6 +276,16 @@ def config_from_mapping(values: dict[str, Any], source: str) -> SweepConfig:
     if "feedback" in kw and kw["feedback"] not in FEEDBACK:
         raise InputError(f"--feedback {kw['feedback']!r}: allowed {', '.join(FEEDBACK)}")
     return SweepConfig(**kw)
+
+
+def config_from_meta(meta: dict) -> SweepConfig:
+    """The SweepConfig that produced a map, from its meta['config'] (SweepConfig.as_dict())."""
+    d = {k: v for k, v in meta["config"].items() if v is not None}
+    for key in ("set", "plant_set"):
+        d[key] = [f"{name}={value!r}" for name, value in d.get(key, [])]
+    d["vary"] = [f"{name}=±{pct!r}:{n}" for name, pct, n in d.get("vary", [])]
+    d["x0"] = ",".join(repr(float(v)) for v in d["x0"])
+    return config_from_mapping(d, "the map's meta")
 
 
 def load_toml(path: str) -> dict[str, Any]:
