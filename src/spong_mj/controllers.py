@@ -170,7 +170,7 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 DEFAULT_GAINS: dict[str, dict[str, float]] = {
     "pfl1": {"kp": 40.0, "kd": 8.0},
     "pfl2": {"kp": 100.0, "kd": 6.0, "alpha": 0.52},
-    "energy": {"k1": 50.0, "k2": 5.0, "k3": 5.0},
+    "energy": {"k1": 2.0, "k2": 2.0, "k3": 30.0},
     "lqr": {},
 }
 

@@ -34,7 +34,7 @@ ENGINES = ("mjx", "analytic")
 
 
 def parse_axis(value: Any, name: str) -> tuple[float, ...]:
-    """An axis: 'LO:HI:N' (inclusive, like numpy.linspace), a single number, or a list of numbers."""
+    """An axis: 'LO:HI:N' (inclusive, like numpy.linspace), a single number, or a list ('A,B,C' or a TOML list)."""
     if isinstance(value, (list, tuple)):
         values = [_number(v, name) for v in value]
         if not values:
@@ -44,6 +44,8 @@ def parse_axis(value: Any, name: str) -> tuple[float, ...]:
         return (_number(value, name),)
     if not isinstance(value, str):
         raise InputError(f"--{name}: expected LO:HI:N or a number, got {value!r}")
+    if "," in value:
+        return parse_axis([v.strip() for v in value.split(",")], name)
     parts = value.split(":")
     if len(parts) == 1:
         return (_number(parts[0], name),)
@@ -217,13 +219,13 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "default": {
         "pfl1": {"kp": "4:48:23", "kd": "1:15:29"},  # 667 cells x 20 s
         "pfl2": {"kp": "40:140:11", "alpha": "0.3:0.8:11", "duration": 60.0},  # 121 cells x 60 s
-        "energy": {"k1": "10:90:9", "k3": "1:9:9"},  # 81 cells x 20 s
+        "energy": {"k1": "0.5:8:16", "k3": "5:50:19"},  # 304 cells x 20 s
     },
     # sized for a GPU
     "large": {
         "pfl1": {"kp": "4:48:256", "kd": "1:15:256"},  # 65,536 cells x 20 s = 1.3e9 steps
         "pfl2": {"kp": "20:200:64", "kd": "1:16:16", "alpha": "0.2:1.0:17", "duration": 60.0},
-        "energy": {"k1": "5:100:128", "k3": "0.5:20:128"},
+        "energy": {"k1": "0.25:10:128", "k3": "1:60:128"},
     },
 }
 
@@ -571,10 +573,15 @@ def plot_map(coords: dict, arrays: dict, meta: dict, path: Path) -> Path:
     diverged = (arrays["status"] == DIVERGED)
     if robust:
         diverged = diverged.reshape(value.shape + (-1,)).all(-1)
-    if len(names) == 1:
-        value, diverged = value[:, None], diverged[:, None]
-        names = names + ["_"]
-        coords = {**coords, "_": np.array([0.0])}
+    # drop one-value gain axes; pad to two axes for a single row or cell
+    keep = [i for i, n in enumerate(names) if len(coords[n]) > 1]
+    value = value.reshape([len(coords[n]) for n in names if len(coords[n]) > 1] or [1])
+    diverged = diverged.reshape(value.shape)
+    names = [names[i] for i in keep]
+    while len(names) < 2:
+        value, diverged = value[..., None], diverged[..., None]
+        names.append(f"_{len(names)}")
+        coords = {**coords, names[-1]: np.array([0.0])}
     extra = names[2:]
     panels = [()] if not extra else [idx for idx in np.ndindex(*[len(coords[e]) for e in extra])][:12]
     cols = min(4, len(panels))
@@ -598,8 +605,8 @@ def plot_map(coords: dict, arrays: dict, meta: dict, path: Path) -> Path:
                     ax.plot(kd, kp, marker="*", ms=13, mec="k", mfc="#ff4d4d")
                     ax.annotate(f"paper ({kp:g}, {kd:g})", (kd, kp), textcoords="offset points", xytext=(6, 4),
                                 fontsize=8)
-        ax.set_xlabel(names[1] if names[1] != "_" else "")
-        ax.set_ylabel(names[0])
+        ax.set_xlabel(names[1] if not names[1].startswith("_") else "")
+        ax.set_ylabel(names[0] if not names[0].startswith("_") else "")
         if extra:
             ax.set_title(", ".join(f"{e} = {coords[e][i]:.3g}" for e, i in zip(extra, idx)), fontsize=9)
     for ax in list(axs.flat)[len(panels):]:
@@ -634,7 +641,7 @@ def build_parser() -> Parser:
     p.add_argument("--config", metavar="FILE.toml", help="the same options as a TOML file (keys as the long options)")
     p.add_argument("--controller", choices=SWEEP_LAWS, default=None)
     for name in ("kp", "kd", "alpha", "k1", "k2", "k3"):
-        p.add_argument(f"--{name}", metavar="LO:HI:N", default=None, help=f"{name} axis")
+        p.add_argument(f"--{name}", metavar="LO:HI:N", default=None, help=f"{name} axis (or A,B,C or a number)")
     p.add_argument("--rho", metavar="LO:HI:N", default=None, help="capture-level axis (lyapunov capture x~'Sx~ < rho)")
     p.add_argument("--reference", choices=REFERENCES, default=None, help="Sigma2 reference shape (default atan)")
     p.add_argument("--capture", default=None, help="RHO, lyapunov:RHO or box:ANGLE,RATE (default 30)")
