@@ -28,8 +28,8 @@ def test_orbit_classification_matches_motion(model):
     assert levels[0, 0] > 0 > levels[0, 1]
 
 
-def test_all_figures_are_written(tmp_path):
-    assert main(["--out", str(tmp_path)]) == 0
+def test_all_paper_figures_are_written(tmp_path):
+    assert main(["--out", str(tmp_path), "--only", "fig2,fig3,fig4,fig3_4_orbits,fig5,fig6_fig7"]) == 0
     pngs = sorted(tmp_path.glob("*.png"))
     assert [p.name for p in pngs] == ["fig2_zero_dynamics.png", "fig3_4_orbit_vs_kp.png", "fig3_sigma1_kp16_kd8.png",
                                       "fig4_sigma1_kp20_kd8.png", "fig5_sigma1_swing_up.png", "fig6_sigma2_swing_up.png",
@@ -43,3 +43,13 @@ def test_all_figures_are_written(tmp_path):
 def test_unknown_figure_is_refused():
     proc = subprocess.run([sys.executable, "-m", "spong_mj.figures", "--only", "fig9"], capture_output=True, text=True)
     assert proc.returncode == 2 and "unknown figure 'fig9'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_comparison_figure(model, tmp_path):
+    from spong_mj.figures import fig_compare
+
+    png = fig_compare(model, tmp_path, maps_dir=tmp_path, n=3, duration=4.0)
+    img = np.asarray(Image.open(png).convert("L"), dtype=float)
+    assert img.std() > 10
+    for law in ("pfl1", "pfl2", "energy"):
+        assert (tmp_path / f"compare_{law}.npz").exists()

@@ -4,7 +4,9 @@ fig2: phase portrait of the zero dynamics, eq. (23).  fig3, fig4: Sigma1 respons
 for (kp, kd) = (16, 8) and (20, 8) without the LQR.  fig3_4_orbits: which
 zero-dynamics orbit Sigma1 settles on, against kp.  fig5: Sigma1 swing-up and LQR
 capture.  fig6: Sigma2 swing-up and LQR capture.  fig7: total energy during the
-Sigma2 swing-up.  Closed loops run on MuJoCo C (RK4, dt = 1 ms).
+Sigma2 swing-up.  compare: Sigma1, Sigma2 and energy shaping side by side (gain
+maps on the analytic JAX engine; their files go to sweeps/compare_*.npz).  Single
+closed loops run on MuJoCo C (RK4, dt = 1 ms).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Sequence
 
+import matplotlib
 import numpy as np
 
 from spong_mj import analytic
@@ -226,8 +229,67 @@ def fig6_fig7(model: AcrobotModel, out: Path) -> list[Path]:
     return [p6, p7]
 
 
+COMPARE_AXES = {  # the two main gains of each law, on grids of the same size
+    "pfl1": {"kp": (4.0, 48.0), "kd": (1.0, 15.0)},
+    "pfl2": {"kp": (20.0, 140.0), "alpha": (0.2, 1.0)},
+    "energy": {"k1": (0.5, 8.0), "k3": (5.0, 50.0)},
+}
+
+
+def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: str = "analytic"):
+    """Sigma1, Sigma2 and energy shaping on n x n grids of their two main gains, same horizon and x0."""
+    from spong_mj.sweep import config_from_mapping, run_map
+
+    maps = {}
+    for law, axes in COMPARE_AXES.items():
+        values = {name: f"{lo:g}:{hi:g}:{n}" for name, (lo, hi) in axes.items()}
+        config = config_from_mapping({"controller": law, **values, "duration": duration, "engine": engine},
+                                     "compare")
+        maps_dir.mkdir(parents=True, exist_ok=True)
+        maps[law] = run_map(config, maps_dir / f"compare_{law}.npz", progress=False, log=lambda *_: None)
+    return maps
+
+
+def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path = Path("sweeps"), n: int = 24, duration: float = 60.0,
+                engine: str = "analytic") -> Path:
+    """One PNG: capture maps (time to capture) and peak torque of the three swing-up laws side by side."""
+    from spong_mj.sweep import _edges
+
+    maps = compare_maps(maps_dir, n, duration, engine)
+    names = {"pfl1": "$\\Sigma_1$ (non-collocated PFL)", "pfl2": "$\\Sigma_2$ (collocated PFL, atan)",
+             "energy": "energy shaping"}
+    fig, axs = plt.subplots(2, 3, figsize=(15, 8.5))
+    t_all = np.concatenate([np.where(a["captured"], a["t_capture"], np.nan).ravel() for _, a, _ in maps.values()])
+    t_max = np.nanmax(t_all) if np.isfinite(t_all).any() else 1.0
+    for col, (law, (coords, arrays, meta)) in enumerate(maps.items()):
+        ya, xa = list(COMPARE_AXES[law])
+        y, x = coords[ya], coords[xa]
+        cap = arrays["captured"].reshape(len(y), len(x))
+        t = np.where(cap, arrays["t_capture"].reshape(cap.shape), np.nan)
+        torque = np.where(cap, arrays["peak_torque"].reshape(cap.shape), np.nan)
+        cmap_t = plt.get_cmap("viridis_r").with_extremes(bad="#d9d9d9")
+        cmap_u = plt.get_cmap("magma_r").with_extremes(bad="#d9d9d9")
+        im_t = axs[0, col].pcolormesh(_edges(x), _edges(y), np.ma.masked_invalid(t), cmap=cmap_t, vmin=0,
+                                      vmax=t_max, shading="flat")
+        im_u = axs[1, col].pcolormesh(_edges(x), _edges(y), np.ma.masked_invalid(torque), cmap=cmap_u,
+                                      norm=matplotlib.colors.LogNorm(vmin=10, vmax=1000), shading="flat")
+        fixed = ", ".join(f"{k} = {meta['controller'][k]:g}" for k in ("kd", "k2") if k in meta["controller"]
+                          and k not in COMPARE_AXES[law] and k in ControllerConfig.for_law(law).gain_names())
+        axs[0, col].set_title(f"{names[law]}: {int(cap.sum())}/{cap.size} captured" + (f"\n({fixed})" if fixed else ""),
+                              fontsize=10)
+        for row in (0, 1):
+            axs[row, col].set_xlabel(xa)
+            axs[row, col].set_ylabel(ya)
+    fig.colorbar(im_t, ax=axs[0].tolist(), label="time to capture [s] (grey: not captured)", shrink=0.9)
+    fig.colorbar(im_u, ax=axs[1].tolist(), label="peak |tau| of captured runs [N m]", shrink=0.9)
+    fig.suptitle(f"The three swing-up laws on {n} x {n} gain grids, {duration:g} s from x0 = (-pi/2 + 0.1, 0, 0, 0),"
+                 f" LQR capture x~'Sx~ < 30, {engine} engine (float32)", fontsize=10)
+    return save(fig, out / "fig_compare_controllers.png")
+
+
 FIGURES: dict[str, Callable[[AcrobotModel, Path], object]] = {
     "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig3_4_orbits": fig3_4_orbits, "fig5": fig5, "fig6_fig7": fig6_fig7,
+    "compare": fig_compare,
 }
 
 
