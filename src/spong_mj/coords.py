@@ -78,6 +78,10 @@ def parse_state(text: str, name: str = "--x0") -> np.ndarray:
 
 def eval_number(text: str) -> float:
     """A number written as arithmetic of literals and pi: '1.5', '-pi/2', '-pi/2+0.1', '0.5*pi'."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
     import ast
     import operator
 
