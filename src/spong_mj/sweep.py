@@ -613,7 +613,9 @@ def plot_map(coords: dict, arrays: dict, meta: dict, path: Path) -> Path:
         ax.axis("off")
     fig.colorbar(im, ax=axs, label="fraction of plants captured" if robust else "time to capture [s]", shrink=0.85)
     cap = arrays["captured"]
-    fig.suptitle(f"{meta['description']}\n{int(cap.sum())}/{cap.size} captured; grey: not captured, black: diverged; "
+    import textwrap
+
+    fig.suptitle(f"{textwrap.fill(meta['description'], 100)}\n{int(cap.sum())}/{cap.size} captured; grey: not captured, black: diverged; "
                  f"{meta['engine']} {meta['dtype']}, {meta['config']['duration']:g} s from x0 ="
                  f" ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})", fontsize=9)
     return save(fig, path)
