@@ -615,9 +615,10 @@ def plot_map(coords: dict, arrays: dict, meta: dict, path: Path) -> Path:
     cap = arrays["captured"]
     import textwrap
 
-    fig.suptitle(f"{textwrap.fill(meta['description'], 100)}\n{int(cap.sum())}/{cap.size} captured; grey: not captured, black: diverged; "
-                 f"{meta['engine']} {meta['dtype']}, {meta['config']['duration']:g} s from x0 ="
-                 f" ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})", fontsize=9)
+    title = (f"{textwrap.fill(meta['description'], 100)}\n{int(cap.sum())}/{cap.size} captured; grey: not captured,"
+             f" black: diverged; {meta['engine']} {meta['dtype']}, {meta['config']['duration']:g} s from x0 ="
+             f" ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})")
+    fig.suptitle(title, fontsize=9, y=1.0 + 0.025 * title.count("\n"))
     return save(fig, path)
 
 
