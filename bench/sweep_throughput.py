@@ -81,7 +81,6 @@ def _stock_cell(model, law, gains, nominal, rule, n_steps, dtype):
     from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 
     mjx = import_mjx()
-    mj = model.mj
     mx = put_mjx(model, dtype, strip=False)
     dx0 = cast_floats(mjx.make_data(mx), dtype)
     c = cast_floats(model.params.lumped(), dtype)

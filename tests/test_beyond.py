@@ -10,13 +10,12 @@ import numpy as np
 import pytest
 
 from spong_mj import analytic
-from spong_mj.basin import (UPRIGHT, compute_basin, check_sublevel, ellipsoid_volume, largest_clean_level,
-                            parse_box, wilson_interval)
+from spong_mj.basin import (compute_basin, check_sublevel, ellipsoid_volume, largest_clean_level,
+                            wilson_interval)
 from spong_mj.controllers import BALANCE, ControllerConfig, energy_torque
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.metrics import SuccessRule
 from spong_mj.model import terms_at
-from spong_mj.params import InputError
 from spong_mj.results import load_map
 from spong_mj.rollout import simulate
 from spong_mj.sweep import main as sweep_main

@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from spong_mj import analytic, controllers
 from spong_mj.controllers import (BALANCE, SWING, Capture, ControllerConfig, compile_controller, lqr_torque,
                                   lyapunov_value, next_mode, pfl1_torque, pfl2_torque, q2_reference, torque)
-from spong_mj.model import load_model, terms_at
+from spong_mj.model import terms_at
 from spong_mj.params import InputError
 from spong_mj.rollout import simulate
 

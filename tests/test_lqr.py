@@ -1,6 +1,5 @@
 import control
 import numpy as np
-import pytest
 
 from spong_mj.lqr import PAPER_A, PAPER_B, PAPER_K, balance_design, linearize_analytic, linearize_mujoco, lqr_design
 

@@ -11,13 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spong_mj import analytic
-from spong_mj.batch import BatchRunner, CellSpec, grid_inputs, plant_with_params
-from spong_mj.model import import_mjx, load_model, mjx_terms, put_mjx, physics_only, terms_at
+from spong_mj.batch import plant_with_params
+from spong_mj.model import load_model, mjx_terms, physics_only, terms_at
 from spong_mj.params import InputError
 from spong_mj.results import load_map
 from spong_mj.rollout import make_plant, simulate
-from spong_mj.sweep import SweepConfig, config_from_mapping, main, parse_axis, parse_vary
+from spong_mj.sweep import config_from_mapping, main, parse_axis, parse_vary
 
 TINY = ["--kp", "20:44:4", "--kd", "5:11:4", "--duration", "5", "--window", "1", "--no-progress"]
 

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from spong_mj.cli import Parser, nonnegative_float, positive_float, positive_int, run
-from spong_mj.controllers import Capture, ControllerConfig, compile_controller, lyapunov_value
+from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.metrics import SuccessRule
 from spong_mj.params import InputError
 
@@ -202,7 +202,7 @@ def plot_slices(result: BasinResult, capture_level: float, path: Path) -> Path:
     fig.suptitle(f"Basin of the LQR (Q = I, R = 1){'' if math.isinf(tl) else f', |tau| <= {tl:g} N m'}: "
                  f"volume {v:.3g} [{lo:.3g}, {hi:.3g}] (95 %) of a box of {result.box_volume:.3g}; "
                  f"ellipsoid rho* volume {ellipsoid_volume(result.S, result.rho_star):.3g}", fontsize=9)
-    fig.subplots_adjust(bottom=0.22)
+    fig.subplots_adjust(bottom=0.22, wspace=0.3)
     return save(fig, path)
 
 

@@ -283,9 +283,6 @@ class Nominal(NamedTuple):
     lumped: Lumped
 
 
-GAIN_FIELDS = Gains._fields
-
-
 def compile_controller(
     config: ControllerConfig, params: AcrobotParams, torque_range: tuple[float, float] | None = None,
     design=None,

@@ -27,7 +27,6 @@ from spong_mj.xp import namespace
 # qpos = q_paper + QPOS_OFFSET
 QPOS_OFFSET = (math.pi / 2, 0.0)
 UPRIGHT = (math.pi / 2, 0.0)  # paper coordinates
-HANGING = (-math.pi / 2, 0.0)
 
 
 def paper_to_mujoco(x):

@@ -22,7 +22,6 @@ from spong_mj.params import InputError
 from spong_mj.xp import namespace
 
 COMPLETED, DIVERGED = 0, 1  # status codes
-STATUS_NAMES = {COMPLETED: "completed", DIVERGED: "diverged (non-finite or |rate| > max_rate)"}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

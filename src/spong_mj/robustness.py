@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from spong_mj.batch import GAIN_AXES, BatchRunner, CellSpec, grid_inputs
-from spong_mj.cli import Parser, nonnegative_float, positive_float, positive_int, run, table
+from spong_mj.cli import Parser, nonnegative_float, positive_float, run, table
 from spong_mj.controllers import ControllerConfig
 from spong_mj.metrics import SuccessRule
 from spong_mj.params import InputError, parse_assignment

@@ -22,11 +22,11 @@ from typing import Any, Sequence
 import numpy as np
 
 from spong_mj.batch import GAIN_AXES, PLANT_AXES, BatchRunner, CellSpec, grid_inputs
-from spong_mj.cli import Parser, finite_float, nonnegative_float, positive_float, positive_int, run, table
-from spong_mj.controllers import CAPTURE_KINDS, FEEDBACK, LAWS, REFERENCES, Capture, ControllerConfig
+from spong_mj.cli import Parser, nonnegative_float, positive_float, positive_int, run
+from spong_mj.controllers import FEEDBACK, REFERENCES, Capture, ControllerConfig
 from spong_mj.coords import eval_number, parse_state
 from spong_mj.metrics import COMPLETED, DIVERGED, SuccessRule
-from spong_mj.params import PARAM_DOCS, InputError, parse_assignment
+from spong_mj.params import InputError, parse_assignment
 from spong_mj.results import MAP_ARRAYS, check_writable, load_map, provenance, save_map, save_npz
 
 SWEEP_LAWS = ("pfl1", "pfl2", "energy")
@@ -307,10 +307,6 @@ def load_toml(path: str) -> dict[str, Any]:
 def default_chunk(n_cells: int, platform: str, n_devices: int) -> int:
     per_device = 65536 if platform in ("gpu", "cuda", "rocm", "tpu") else 256
     return max(1, min(n_cells, per_device * n_devices))
-
-
-class Interrupted(Exception):
-    pass
 
 
 def run_map(config: SweepConfig, out: Path, progress: bool = True, log=print) -> tuple[dict, dict, dict]:
