@@ -28,17 +28,19 @@
 
   <visual>
     <global offwidth="1280" offheight="960" azimuth="90" elevation="0"/>
-    <quality shadowsize="2048"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
+    <quality shadowsize="2048" numslices="16" numstacks="8"/>  <!-- coarser meshes: llvmpipe renders the tip trace 2x faster -->
+    <!-- headlight + key light sum to < 1 on the backdrop (no washed-out centre); no shadows,
+         which would draw a second, grey Acrobot on the backdrop -->
+    <headlight ambient="0.3 0.3 0.3" diffuse="0.4 0.4 0.4" specular="0.05 0.05 0.05"/>
   </visual>
 
   <asset>
     <texture name="backdrop_grid" type="2d" builtin="checker" width="512" height="512"
-             rgb1="0.93 0.94 0.96" rgb2="0.86 0.88 0.91"/>
+             rgb1="0.80 0.82 0.85" rgb2="0.75 0.77 0.81"/>
     <texture name="floor_grid" type="2d" builtin="checker" width="512" height="512"
              rgb1="0.55 0.58 0.62" rgb2="0.50 0.53 0.57"/>
-    <material name="backdrop" texture="backdrop_grid" texrepeat="8 6" reflectance="0"/>
-    <material name="floor" texture="floor_grid" texrepeat="6 2" reflectance="0.05"/>
+    <material name="backdrop" texture="backdrop_grid" texrepeat="8 6" reflectance="0" specular="0"/>
+    <material name="floor" texture="floor_grid" texrepeat="6 2" reflectance="0" specular="0.1"/>
     <material name="link1" rgba="0.16 0.38 0.72 1" specular="0.3" shininess="0.4"/>
     <material name="link2" rgba="0.90 0.50 0.12 1" specular="0.3" shininess="0.4"/>
     <material name="joint" rgba="0.15 0.15 0.17 1"/>
@@ -51,12 +53,13 @@
   </default>
 
   <worldbody>
-    <light name="key" pos="-2 -6 5" dir="0.3 1 -0.7" diffuse="0.5 0.5 0.5" castshadow="true"/>
+    <light name="key" directional="true" pos="-2 -6 5" dir="0.2 1 -0.45" diffuse="0.3 0.3 0.3"
+           specular="0.2 0.2 0.2" castshadow="false"/>
     <geom name="backdrop" type="plane" pos="0 1.2 0" zaxis="0 -1 0" size="6 4.5 0.1" material="backdrop"/>
     <geom name="floor" type="plane" pos="0 0 -3.4" size="6 1.2 0.1" material="floor"/>
     <geom name="pivot_post" type="box" pos="0 0.6 0" size="0.04 0.6 0.04" material="joint"/>
     <camera name="side" pos="0 -9.5 0" xyaxes="1 0 0 0 0 1" fovy="45"/>
-    <camera name="close" pos="0 -6 -0.2" xyaxes="1 0 0 0 0 1" fovy="60"/>
+    <camera name="close" pos="0 -6 1.1" xyaxes="1 0 0 0 0 1" fovy="45"/>  <!-- the upper half: balance -->
 
     <body name="link1" pos="0 0 0">
       <joint name="shoulder" type="hinge" pos="0 0 0" axis="0 -1 0"/>

@@ -133,3 +133,11 @@ def test_ctrlrange_and_gear_become_torque_range(tmp_path):
     m = load_model(_write(tmp_path, xml))
     assert m.torque_per_ctrl == 2.0
     assert m.torque_range == (-6.0, 10.0)
+
+
+def test_physics_hash_ignores_visuals_but_not_dynamics(tmp_path, model):
+    recoloured = load_model(_write(tmp_path, XML.replace('rgba="0.16 0.38 0.72 1"', 'rgba="1 0 0 1"')))
+    assert recoloured.sha256 != model.sha256
+    assert recoloured.physics_sha256 == model.physics_sha256
+    heavier = load_model(overrides={"m2": 1.01})
+    assert heavier.physics_sha256 != model.physics_sha256

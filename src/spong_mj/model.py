@@ -63,6 +63,20 @@ class AcrobotModel:
         """Hash of the MJCF text (with any overrides applied)."""
         return hashlib.sha256(self.xml.encode()).hexdigest()
 
+    @cached_property
+    def physics_sha256(self) -> str:
+        """Hash of what the dynamics depend on (inertials, joints, actuator, gravity, flags):
+        unchanged by edits to materials, lights, cameras or geoms, which cannot change a result."""
+        mj = self.mj
+        h = hashlib.sha256()
+        for a in (mj.body_mass, mj.body_inertia, mj.body_ipos, mj.body_iquat, mj.body_pos, mj.body_quat,
+                  mj.body_parentid, mj.jnt_type, mj.jnt_axis, mj.jnt_pos, mj.jnt_stiffness, mj.dof_damping,
+                  mj.dof_armature, mj.actuator_gear, mj.actuator_gainprm, mj.actuator_ctrlrange,
+                  mj.actuator_ctrllimited, mj.opt.gravity,
+                  np.array([mj.opt.disableflags, mj.opt.density, mj.opt.viscosity], dtype=float)):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
     def make_data(self) -> mujoco.MjData:
         return mujoco.MjData(self.mj)
 

@@ -25,10 +25,11 @@ TRAJECTORY_ARRAYS = ("t", "q1", "q2", "dq1", "dq2", "tau", "mode", "energy")
 
 
 @contextlib.contextmanager
-def atomic_path(path: Path, suffix: str) -> Iterator[Path]:
-    """A temporary path beside `path`; renamed onto it when the block succeeds."""
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary path beside `path`, ending in the same suffix (writers that go by the
+    suffix, like ffmpeg, still work); renamed onto `path` when the block succeeds."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -63,7 +64,7 @@ def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
     """Write arrays and meta (as JSON under 'meta') to path atomically."""
     path = Path(path)
-    with atomic_path(path, ".npz") as tmp:
+    with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, meta=np.asarray(json.dumps(meta, default=_json_default)), **arrays)
     return path
@@ -165,7 +166,7 @@ def save_map(path: str | Path, coords: dict[str, np.ndarray], arrays: dict[str, 
         ds = xr.Dataset({k: (dims, np.asarray(v)) for k, v in arrays.items()},
                         coords={k: np.asarray(v) for k, v in coords.items()},
                         attrs={"meta": json.dumps(meta, default=_json_default)})
-        with atomic_path(path, ".nc") as tmp:
+        with atomic_path(path) as tmp:
             ds.to_netcdf(tmp, engine="scipy")
         return path
     return save_npz(path, {**coords, **arrays}, meta)

@@ -128,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               "dtype": args.dtype, "durations": DURATIONS, "rows": rows, **provenance()}
     from spong_mj.results import atomic_path
 
-    with atomic_path(out, ".json") as tmp:
+    with atomic_path(out) as tmp:
         tmp.write_text(json.dumps(report, indent=1, default=str))
     print(f"wrote {out}")
     return 0

@@ -344,7 +344,7 @@ def run_map(config: SweepConfig, out: Path, progress: bool = True, log=print) ->
     chunk = runner.pad(min(chunk, n_cells))
     n_chunks = -(-n_cells // chunk)
     partial = Path(str(out) + ".partial")
-    manifest = {"fingerprint": config.fingerprint(), "model_sha256": plant_model.sha256, "n_cells": n_cells,
+    manifest = {"fingerprint": config.fingerprint(), "physics_sha256": plant_model.physics_sha256, "n_cells": n_cells,
                 "chunk": chunk}
     done = _open_partial(partial, manifest, log)
     t_compile = time.perf_counter()
@@ -390,6 +390,7 @@ def run_map(config: SweepConfig, out: Path, progress: bool = True, log=print) ->
         "params": model.params.as_dict(),
         "plant_params": plant_model.params.as_dict(),
         "model": plant_model.source, "model_sha256": plant_model.sha256,
+        "physics_sha256": plant_model.physics_sha256,
         "integrator": "RK4", "feedback": config.feedback, "engine": config.engine, "dtype": config.dtype,
         "status_codes": {str(COMPLETED): "completed", str(DIVERGED): "diverged"},
         "n_cells": n_cells, "steps_per_cell": steps, "chunk": chunk, "n_chunks": n_chunks,
