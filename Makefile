@@ -13,13 +13,16 @@ $(BIN)/.spong_mj-installed: pyproject.toml
 	touch $@
 
 map: $(BIN)/.spong_mj-installed
-	$(BIN)/python -m spong_mj.validate
+	$(BIN)/python -m spong_mj.sweep
 
 test: $(BIN)/.spong_mj-installed
 	$(BIN)/python -m pytest
 
 validate: $(BIN)/.spong_mj-installed
 	$(BIN)/python -m spong_mj.validate
+
+figures: $(BIN)/.spong_mj-installed
+	$(BIN)/python -m spong_mj.figures
 
 clean-venv:
 	rm -rf $(VENV)
