@@ -29,11 +29,11 @@ def test_orbit_classification_matches_motion(model):
 
 
 def test_all_paper_figures_are_written(tmp_path):
-    assert main(["--out", str(tmp_path), "--only", "fig2,fig3,fig4,fig3_4_orbits,fig5,fig6_fig7"]) == 0
+    assert main(["--out", str(tmp_path), "--only", "fig2,fig3,fig4,fig3_4_orbits,fig5,fig6_fig7,energy"]) == 0
     pngs = sorted(tmp_path.glob("*.png"))
     assert [p.name for p in pngs] == ["fig2_zero_dynamics.png", "fig3_4_orbit_vs_kp.png", "fig3_sigma1_kp16_kd8.png",
                                       "fig4_sigma1_kp20_kd8.png", "fig5_sigma1_swing_up.png", "fig6_sigma2_swing_up.png",
-                                      "fig7_energy.png"]
+                                      "fig7_energy.png", "fig_energy_shaping_swing_up.png"]
     for png in pngs:
         img = np.asarray(Image.open(png).convert("L"), dtype=float)
         assert img.shape[0] > 300 and img.shape[1] > 500

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from typing import Callable, Sequence
@@ -148,18 +149,14 @@ def add_controller_args(parser: argparse.ArgumentParser, gains: bool = True) -> 
                    help="continuous: torque re-evaluated at each RK4 stage (default); zoh: held over each step")
 
 
-def controller_from_args(args, law: str | None = None):
+def controller_from_args(args):
     from spong_mj.controllers import Capture, ControllerConfig
 
-    law = law or args.controller
-    capture = Capture.parse(args.capture)
-    import dataclasses as _dc
-
-    capture = _dc.replace(capture, release=args.release)
+    capture = dataclasses.replace(Capture.parse(args.capture), release=args.release)
     gains = {n: getattr(args, n) for n in ("kp", "kd", "alpha", "k1", "k2", "k3")
              if getattr(args, n, None) is not None}
     return ControllerConfig.for_law(
-        law, **gains, reference=args.reference, q1_des=args.q1_des, capture=capture,
+        args.controller, **gains, reference=args.reference, q1_des=args.q1_des, capture=capture,
         switch=not args.no_switch, torque_limit=args.torque_limit, feedback=args.feedback,
     )
 

@@ -4,7 +4,7 @@ fig2: phase portrait of the zero dynamics, eq. (23).  fig3, fig4: Sigma1 respons
 for (kp, kd) = (16, 8) and (20, 8) without the LQR.  fig3_4_orbits: which
 zero-dynamics orbit Sigma1 settles on, against kp.  fig5: Sigma1 swing-up and LQR
 capture.  fig6: Sigma2 swing-up and LQR capture.  fig7: total energy during the
-Sigma2 swing-up.  compare: Sigma1, Sigma2 and energy shaping side by side (gain
+Sigma2 swing-up.  energy: the energy-shaping swing-up.  compare: Sigma1, Sigma2 and energy shaping side by side (gain
 maps on the analytic JAX engine; their files go to sweeps/compare_*.npz).  Single
 closed loops run on MuJoCo C (RK4, dt = 1 ms).
 """
@@ -229,6 +229,14 @@ def fig6_fig7(model: AcrobotModel, out: Path) -> list[Path]:
     return [p6, p7]
 
 
+def fig_energy_shaping(model: AcrobotModel, out: Path) -> Path:
+    """Swing-up with the energy-shaping law (documented gains) and LQR capture."""
+    traj = simulate(model, ControllerConfig.for_law("energy"), NEAR_HANGING, 8.0)
+    end = float(traj.verdict.t_capture) + 1.0 if bool(traj.verdict.captured) else 4.0
+    return _swing_up_figure(model, traj, "Beyond the paper: energy-shaping swing-up and LQR capture", (0.0, end), out,
+                            "fig_energy_shaping_swing_up.png")
+
+
 COMPARE_AXES = {  # the two main gains of each law, on grids of the same size
     "pfl1": {"kp": (4.0, 48.0), "kd": (1.0, 15.0)},
     "pfl2": {"kp": (20.0, 140.0), "alpha": (0.2, 1.0)},
@@ -289,7 +297,7 @@ def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path = Path("sweeps"),
 
 FIGURES: dict[str, Callable[[AcrobotModel, Path], object]] = {
     "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig3_4_orbits": fig3_4_orbits, "fig5": fig5, "fig6_fig7": fig6_fig7,
-    "compare": fig_compare,
+    "energy": fig_energy_shaping, "compare": fig_compare,
 }
 
 
