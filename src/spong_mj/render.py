@@ -71,7 +71,7 @@ from spong_mj.params import InputError  # noqa: E402
 from spong_mj.results import atomic_path, check_writable, load_map, load_trajectory  # noqa: E402
 from spong_mj.rollout import Trajectory, simulate  # noqa: E402
 from spong_mj.simulate import summary  # noqa: E402
-from spong_mj.sweep import config_from_meta  # noqa: E402
+from spong_mj.sweep import config_from_meta, simulate_cell  # noqa: E402
 
 DEFAULT_DURATION = 10.0  # [s] of simulated run shown, from the controller options
 OUTPUT_SUFFIXES = (".mp4", ".gif", ".png")
@@ -204,10 +204,8 @@ class MapReplay:
 
     def run(self, index: tuple[int, ...], cell: dict[str, float], flag: str, text: str) -> Run:
         """Re-simulate a cell on MuJoCo C, printing its verdict from the map beside the new one."""
-        c = self.config
         print(f"{flag} {text}: grid cell {', '.join(f'{k} = {v:g}' for k, v in cell.items())} of {self.path}")
-        traj = simulate(self.plant, c.controller_config(cell), np.asarray(c.x0), c.duration, c.dt, rule=c.rule(),
-                        controller_params=self.nominal.params if c.plant_set else None)
+        traj = simulate_cell(self.config, cell, self.nominal)
         mapped = (self.arrays[k][index] for k in ("captured", "t_capture", "status", "final_error"))
         print(f"  map ({self.meta['engine']} engine, {self.meta['dtype']}): {verdict_text(*mapped)}")
         v = traj.verdict

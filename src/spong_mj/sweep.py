@@ -487,38 +487,51 @@ def summary(coords: dict, arrays: dict, meta: dict) -> str:
     return "\n".join(lines)
 
 
+def simulate_cell(config: SweepConfig, cell: dict[str, float], nominal=None):
+    """Re-simulate one cell of a map on MuJoCo C (float64).
+
+    cell: the cell's gain values and plant factors (names as the map's axes).  The
+    controller keeps the nominal model (`nominal`, loaded if not given) while the
+    plant gets --set, --plant-set and the factors.
+    """
+    from spong_mj.model import load_model
+    from spong_mj.rollout import simulate
+
+    if config.obs_noise or config.delay:
+        raise InputError("re-simulating on MuJoCo C: it has no observation noise or delay here")
+    nominal = nominal or load_model(config.model, dict(config.set))
+    gains = {k: v for k, v in cell.items() if k in GAIN_AXES}
+    plant = {k: v * getattr(nominal.params, k) for k, v in cell.items() if k in PLANT_AXES}
+    varied = bool(plant or config.plant_set)
+    plant_model = load_model(config.model, {**dict(config.set), **dict(config.plant_set), **plant}) if varied \
+        else nominal
+    return simulate(plant_model, config.controller_config(gains), np.asarray(config.x0), config.duration, config.dt,
+                    engine="mujoco", rule=config.rule(), controller_params=nominal.params if varied else None)
+
+
 def verify(config: SweepConfig, coords: dict, arrays: dict, n: int, seed: int = 0, log=print) -> dict:
     """Re-simulate n random cells on MuJoCo C (float64) and compare verdicts.
 
     A disagreement counts as 'on the boundary' when a grid neighbour of the cell
     (along the gain axes) has the other verdict.
     """
-    if config.obs_noise or config.delay:
-        raise InputError("--verify re-simulates on MuJoCo C, which has no observation noise or delay here")
     from spong_mj.model import load_model
-    from spong_mj.rollout import simulate
 
-    model = load_model(config.model, dict(config.set))
+    nominal = load_model(config.model, dict(config.set))
     names = list(coords)
     shape = arrays["captured"].shape
     rng = np.random.default_rng(seed)
     picks = rng.choice(arrays["captured"].size, size=min(n, arrays["captured"].size), replace=False)
-    gain_names = [k for k in names if k in GAIN_AXES]
+    n_gain = len([k for k in names if k in GAIN_AXES])
     rows, agree, boundary = [], 0, 0
     for flat in picks:
         idx = np.unravel_index(flat, shape)
         cell = {k: float(coords[k][i]) for k, i in zip(names, idx)}
-        gains = {k: cell[k] for k in gain_names}
-        plant = {k: cell[k] * getattr(model.params, k) for k in names if k in PLANT_AXES}
-        plant_model = load_model(config.model, {**dict(config.set), **dict(config.plant_set), **plant}) \
-            if (plant or config.plant_set) else model
-        traj = simulate(plant_model, config.controller_config(gains), np.asarray(config.x0), config.duration,
-                        config.dt, engine="mujoco", rule=config.rule(),
-                        controller_params=model.params if plant_model is not model else None)
+        traj = simulate_cell(config, cell, nominal)
         ours, theirs = bool(arrays["captured"][idx]), bool(traj.captured)
         same = ours == theirs
         agree += same
-        on_edge = _on_boundary(arrays["captured"], idx, len(gain_names))
+        on_edge = _on_boundary(arrays["captured"], idx, n_gain)
         boundary += (not same) and on_edge
         rows.append({"cell": cell, "map": ours, "mujoco_c": theirs, "agree": same, "boundary": on_edge})
         if not same:
