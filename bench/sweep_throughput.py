@@ -36,7 +36,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from spong_mj.batch import BatchRunner, CellSpec  # noqa: E402
-from spong_mj.controllers import ControllerConfig, compile_controller  # noqa: E402
+from spong_mj.controllers import ControllerConfig, compile_controller, with_values  # noqa: E402
 from spong_mj.metrics import SuccessRule  # noqa: E402
 from spong_mj.model import import_mjx, load_model, mjx_mass_and_bias, put_mjx  # noqa: E402
 from spong_mj.rollout import Engine, Plant, cast_floats, make_plant, rollout  # noqa: E402
@@ -75,7 +75,7 @@ def jax_variant(model, name: str, batch: int, n_steps: int, dtype, feedback: str
             eng, plant = Engine("mjx"), Plant(mx, dx, cast_floats(model.params.lumped(), dtype))
 
         def fn(k):
-            return rollout(eng, law, rule, n_steps, 1e-3, False, plant, gains._replace(kp=k), nominal, x0,
+            return rollout(eng, law, rule, n_steps, 1e-3, False, plant, with_values(gains, {"kp": k}), nominal, x0,
                            unroll=unroll)[0]
 
     f = jax.jit(jax.vmap(fn))
@@ -95,7 +95,7 @@ def _stock_cell(model, law, gains, nominal, rule, n_steps, dtype):
     c = cast_floats(model.params.lumped(), dtype)
 
     def cell(k):
-        g = gains._replace(kp=k)
+        g = with_values(gains, {"kp": k})
         qpos, qvel = paper_to_mujoco(jnp.asarray(X0, dtype))
 
         def body(carry, i):
@@ -133,7 +133,7 @@ def mujoco_c_closed_loop(model, batch: int, n_steps: int, feedback: str) -> floa
     law, gains, nominal = compile_controller(ControllerConfig.for_law("pfl1", feedback=feedback), model.params)
     t0 = time.perf_counter()
     for kp in np.linspace(10, 50, batch):
-        simulate_mujoco(model, law, gains._replace(kp=float(kp)), nominal, X0, n_steps, 1e-3, SuccessRule())
+        simulate_mujoco(model, law, with_values(gains, {"kp": float(kp)}), nominal, X0, n_steps, 1e-3, SuccessRule())
     return time.perf_counter() - t0
 
 

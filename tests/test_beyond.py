@@ -12,13 +12,14 @@ import pytest
 from spong_mj import analytic
 from spong_mj.basin import (compute_basin, check_sublevel, ellipsoid_volume, largest_clean_level,
                             wilson_interval)
-from spong_mj.controllers import BALANCE, ControllerConfig, energy_torque
+from spong_mj.controllers import BALANCE, ControllerConfig
+from spong_mj.laws import energy_torque
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.metrics import SuccessRule
 from spong_mj.model import terms_at
-from spong_mj.results import load_map
+from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import simulate
-from spong_mj.sweep import main as sweep_main
+from spong_mj.cli.sweep import main as sweep_main
 
 X0 = [-np.pi / 2 + 0.1, 0.0, 0.0, 0.0]
 
@@ -152,8 +153,8 @@ def test_zero_plant_variation_equals_the_nominal_sweep(tmp_path):
     f64 = ["--dtype", "float64"]  # float64, so that the comparison can be tight
     assert sweep_main([*TINY, *f64, "--out", str(nominal)]) == 0
     assert sweep_main([*TINY, *f64, "--vary", "m2=±0:2", "--vary", "I2=±0:2", "--out", str(varied)]) == 0
-    cn, an, _ = load_map(nominal)
-    cv, av, mv = load_map(varied)
+    cn, an, _ = map_parts(open_map(nominal))
+    cv, av, mv = map_parts(open_map(varied))
     assert list(cv) == ["kp", "kd", "m2", "I2"] and av["captured"].shape == (3, 3, 2, 2)
     np.testing.assert_array_equal(av["robust_fraction"], an["captured"].astype(float))
     for i in range(2):
@@ -166,7 +167,7 @@ def test_zero_plant_variation_equals_the_nominal_sweep(tmp_path):
 def test_plant_variation_changes_outcomes(tmp_path):
     out = tmp_path / "r.npz"
     assert sweep_main([*TINY, "--vary", "m2=±30:3", "--out", str(out)]) == 0
-    _, a, _ = load_map(out)
+    _, a, _ = map_parts(open_map(out))
     frac = a["robust_fraction"]
     assert frac.shape == (3, 3) and np.all((0 <= frac) & (frac <= 1))
     assert not np.array_equal(a["captured"][..., 0], a["captured"][..., 1]), "a 30 % lighter link 2 changes verdicts"
@@ -177,11 +178,11 @@ def test_noise_and_delay(tmp_path):
     base, sensed = tmp_path / "z.npz", tmp_path / "s.npz"
     assert sweep_main([*TINY, "--feedback", "zoh", "--out", str(base)]) == 0
     assert sweep_main([*TINY, "--feedback", "zoh", "--obs-noise", "0", "--delay", "0", "--out", str(sensed)]) == 0
-    np.testing.assert_array_equal(load_map(base)[1]["captured"], load_map(sensed)[1]["captured"])
+    np.testing.assert_array_equal(map_parts(open_map(base))[1]["captured"], map_parts(open_map(sensed))[1]["captured"])
     noisy = tmp_path / "noisy.npz"
     assert sweep_main([*TINY, "--feedback", "zoh", "--obs-noise", "0.002", "--noise-samples", "3", "--delay", "2",
                        "--out", str(noisy)]) == 0
-    c, a, m = load_map(noisy)
+    c, a, m = map_parts(open_map(noisy))
     assert list(c) == ["kp", "kd", "seed"] and a["robust_fraction"].shape == (3, 3)
     assert m["config"]["delay"] == 2 and m["config"]["obs_noise"] == 0.002
 

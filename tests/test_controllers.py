@@ -8,11 +8,11 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from spong_mj import analytic, controllers
-from spong_mj.controllers import (BALANCE, SWING, Capture, ControllerConfig, compile_controller, lqr_torque,
-                                  lyapunov_value, next_mode, pfl1_torque, pfl2_torque, q2_reference, torque)
+from spong_mj import analytic, laws
+from spong_mj.controllers import BALANCE, SWING, Capture, ControllerConfig, compile_controller, next_mode, torque
+from spong_mj.laws import lqr_torque, lyapunov_value, pfl1_torque, pfl2_torque, q2_reference
 from spong_mj.model import terms_at
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 from spong_mj.rollout import simulate
 
 
@@ -41,7 +41,7 @@ def test_sigma2_makes_q2_acceleration_equal_v2(model, rng):
     data = model.make_data()
     for x in np.column_stack([rng.uniform(-np.pi, np.pi, (200, 2)), rng.uniform(-8, 8, (200, 2))]):
         kp, kd, alpha = rng.uniform(1, 100), rng.uniform(0.5, 20), rng.uniform(0.1, 2)
-        shape = controllers.REFERENCES[rng.integers(3)]
+        shape = laws.REFERENCES[rng.integers(3)]
         M, b = terms_at(model, data, x)
         tau = pfl2_torque(M, b, x, kp, kd, alpha, shape)
         v2 = kp * (q2_reference(x[2], alpha, shape) - x[1]) - kd * x[3]
@@ -51,7 +51,7 @@ def test_sigma2_makes_q2_acceleration_equal_v2(model, rng):
 
 def test_reference_shapes_are_first_and_third_quadrant():
     dq1 = np.linspace(-5, 5, 101)
-    for shape in controllers.REFERENCES:
+    for shape in laws.REFERENCES:
         r = q2_reference(dq1, 0.7, shape)
         assert np.all(r * dq1 >= 0) and np.all(np.abs(r) <= 0.7 * (np.pi / 2 if shape == "atan" else 1) + 1e-12)
     np.testing.assert_allclose(q2_reference(dq1, 0.7, "atan"), 0.7 * np.arctan(dq1))
@@ -91,7 +91,7 @@ def test_torque_limit_applies_in_every_mode(params):
     M = analytic.mass_matrix(params.lumped(), np.zeros(4))
     b = analytic.bias(params.lumped(), np.zeros(4))
     x = np.array([-np.pi / 2, 0, 0, 0])
-    assert abs(pfl1_torque(M, b, x, law and gains.kp, gains.kd, gains.q1_des)) > 2
+    assert abs(pfl1_torque(M, b, x, gains.law.kp, gains.law.kd, gains.law.q1_des)) > 2
     for mode in (SWING, BALANCE):
         assert abs(torque(M, b, x, mode, law, gains, nom)) == pytest.approx(2.0)
     # the model's own ctrlrange (x gear) narrows the limit further
@@ -112,10 +112,12 @@ def test_sigma1_refuses_weak_inertial_coupling(params):
         ({"law": "pid"}, "controller 'pid' unknown; allowed: pfl1, pfl2, energy, lqr"),
         ({"kp": -1.0}, "kp must be > 0, got -1.0"),
         ({"kd": float("nan")}, "kd must be a finite number"),
-        ({"alpha": 0.0}, "alpha must be > 0"),
+        ({"law": "pfl2", "alpha": 0.0}, "alpha must be > 0"),
+        ({"alpha": 0.5}, r"alpha is not a gain of pfl1 \(its gains: kp, kd"),
+        ({"law": "energy", "k3": -1.0}, "k3 must be >= 0, got -1.0"),
         ({"torque_limit": 0.0}, "torque limit must be > 0"),
         ({"feedback": "foh"}, "feedback 'foh' unknown"),
-        ({"reference": "cos"}, "reference 'cos' unknown"),
+        ({"law": "pfl2", "reference": "cos"}, "reference 'cos' unknown"),
     ],
 )
 def test_bad_controller_settings_are_refused(changes, message):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spong_mj.coords import eval_number, mujoco_to_paper, paper_to_mujoco, parse_state, upright_error, wrap
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 
 
 def test_round_trip(rng):

@@ -9,8 +9,8 @@ from spong_mj import analytic, controllers, metrics
 from spong_mj.batch import BatchRunner, CellSpec, choose_kernel
 from spong_mj.controllers import ControllerConfig, compile_controller
 from spong_mj.metrics import SuccessRule
-from spong_mj.params import InputError
-from spong_mj.sweep import main
+from spong_mj.errors import InputError
+from spong_mj.cli.sweep import main
 from spong_mj.xp import VEC, Vec, as_vec, namespace
 
 X0 = [-np.pi / 2 + 0.1, 0.0, 0.0, 0.0]
@@ -106,9 +106,9 @@ def test_sweep_cli_kernel_option(tmp_path, capsys):
             "--no-progress", "--kernel", "pallas", "--out", str(out)]
     assert main(args) == 0
     assert "(pallas kernel)" in capsys.readouterr().out
-    from spong_mj.results import load_map
+    from spong_mj.results import map_parts, open_map
 
-    _, arrays, meta = load_map(out)
+    _, arrays, meta = map_parts(open_map(out))
     assert meta["kernel"] == "pallas" and arrays["captured"].shape == (2, 1)
     with pytest.raises(InputError, match="pallas kernel"):
         main(["--kernel", "pallas", "--kp", "40", "--kd", "8", "--duration", "1", "--out", str(tmp_path / "m.npz")])

@@ -8,7 +8,8 @@ import pytest
 
 from spong_mj import analytic
 from spong_mj.model import import_mjx, load_model, mjx_mass_and_bias, mjx_terms, put_mjx, terms_at
-from spong_mj.params import PAPER_TABLE1, InputError
+from spong_mj.errors import InputError
+from spong_mj.params import PAPER_TABLE1
 from spong_mj.validate import random_states, relative_error
 
 XML = (Path(__file__).resolve().parents[1] / "models" / "acrobot.xml").read_text()

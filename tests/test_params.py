@@ -2,7 +2,9 @@ import math
 
 import pytest
 
-from spong_mj.params import PAPER_TABLE1, InputError, parse_assignment
+from spong_mj.errors import InputError
+
+from spong_mj.params import PAPER_TABLE1, parse_assignment
 
 
 def test_table1_values():

@@ -61,7 +61,7 @@ def pfl1_trajectory(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tiny_map(tmp_path_factory):
-    from spong_mj.sweep import main
+    from spong_mj.cli.sweep import main
 
     out = tmp_path_factory.mktemp("map") / "tiny.npz"
     assert main(["--engine", "analytic", "--kp", "30:40:2", "--kd", "6:8:2", "--duration", "2", "--window", "0.5",

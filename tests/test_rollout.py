@@ -10,7 +10,7 @@ from spong_mj import metrics
 from spong_mj.controllers import BALANCE, ControllerConfig, compile_controller
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, verdict_of_trajectory
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 from spong_mj.rollout import make_plant, rollout_jit, simulate, steps_for
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])

@@ -13,10 +13,11 @@ import pytest
 
 from spong_mj.batch import plant_with_params
 from spong_mj.model import load_model, mjx_terms, physics_only, terms_at
-from spong_mj.params import InputError
-from spong_mj.results import load_map
+from spong_mj.errors import InputError
+from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import make_plant, simulate
-from spong_mj.sweep import config_from_mapping, main, parse_axis, parse_vary
+from spong_mj.cli.parsing import parse_axis, parse_vary
+from spong_mj.cli.sweep import config_from_mapping, main
 
 TINY = ["--kp", "20:44:4", "--kd", "5:11:4", "--duration", "5", "--window", "1", "--no-progress"]
 
@@ -56,7 +57,7 @@ def test_plant_with_params_matches_a_recompiled_model(model, rng):
 def test_sweep_verdicts_equal_simulate_cell_by_cell(tmp_path, capsys):
     out = tmp_path / "tiny.npz"
     assert main([*TINY, "--engine", "mjx", "--dtype", "float64", "--out", str(out)]) == 0
-    coords, arrays, meta = load_map(out)
+    coords, arrays, meta = map_parts(open_map(out))
     assert list(coords) == ["kp", "kd"] and arrays["captured"].shape == (4, 4)
     for name in ("captured", "t_capture", "final_error", "peak_torque", "status", "peak_energy", "n_captures"):
         assert name in arrays
@@ -84,7 +85,7 @@ def test_float32_sweep_and_verify(tmp_path, capsys):
     assert main([*TINY, "--engine", "analytic", "--out", str(out), "--verify", "3"]) == 0
     text = capsys.readouterr().out
     assert "verify: " in text and "of 3 verdicts agree with MuJoCo C" in text
-    _, _, meta = load_map(out)
+    _, _, meta = map_parts(open_map(out))
     assert meta["verify"]["n"] == 3 and meta["verify"]["agree"] + meta["verify"]["disagree_on_boundary"] \
         + meta["verify"]["disagree_off_boundary"] == 3
     assert meta["dtype"] == "float32"
@@ -93,11 +94,11 @@ def test_float32_sweep_and_verify(tmp_path, capsys):
 def test_netcdf_output_and_show(tmp_path, capsys):
     out = tmp_path / "tiny.nc"
     assert main([*TINY, "--engine", "analytic", "--out", str(out)]) == 0
-    coords, arrays, meta = load_map(out)
+    coords, arrays, meta = map_parts(open_map(out))
     assert arrays["captured"].dtype == bool and arrays["captured"].shape == (4, 4)
     npz = tmp_path / "tiny.npz"
     main([*TINY, "--engine", "analytic", "--out", str(npz)])
-    _, arrays_npz, _ = load_map(npz)
+    _, arrays_npz, _ = map_parts(open_map(npz))
     for k in arrays_npz:
         np.testing.assert_array_equal(arrays[k], arrays_npz[k])
     capsys.readouterr()
@@ -126,8 +127,8 @@ def test_resume_after_kill_gives_identical_result(tmp_path):
     assert 3 <= n_done < 16, "the run should have been killed part-way"
     assert not killed.exists(), "a killed sweep must not leave a result that looks complete"
     assert main([*args, "--out", str(killed)]) == 0
-    c1, a1, m1 = load_map(full)
-    c2, a2, m2 = load_map(killed)
+    c1, a1, m1 = map_parts(open_map(full))
+    c2, a2, m2 = map_parts(open_map(killed))
     for k in a1:
         np.testing.assert_array_equal(a1[k], a2[k])
     assert m2["timing"]["resumed_chunks"] >= 3 and m1["timing"]["resumed_chunks"] == 0
@@ -190,7 +191,7 @@ def test_config_file_and_unknown_keys(tmp_path):
         (["--out", "/proc/forbidden/x.npz"], "cannot create folder"),
         (["--out", "x.csv"], "must end in .npz or .nc"),
         (["--config", "/no/such.toml"], "config file not found"),
-        (["--controller", "lqr"], "invalid choice"),
+        (["--controller", "lqr"], "controller 'lqr': allowed pfl1, pfl2, energy"),
         (["--duration", "1.0005"], "whole multiple of dt"),
         (["--feedback", "continuous", "--obs-noise", "0.01"], "use --feedback zoh"),
         (["--vary", "m2=10"], "expected NAME=±PCT:N"),

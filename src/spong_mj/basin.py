@@ -23,7 +23,7 @@ import numpy as np
 from spong_mj.cli import Parser, nonnegative_float, positive_float, positive_int, run
 from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.metrics import SuccessRule
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 
 STATE_NAMES = ("q1", "q2", "dq1", "dq2")  # deviations from upright: q1 - pi/2, q2, dq1, dq2
 UPRIGHT = np.array([math.pi / 2, 0.0, 0.0, 0.0])

@@ -21,11 +21,12 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from spong_mj.controllers import ControllerConfig, compile_controller
+from spong_mj.controllers import ControllerConfig, compile_controller, with_values
 from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
-from spong_mj.params import AcrobotParams, InputError, lumped_constants
+from spong_mj.errors import InputError
+from spong_mj.params import PLANT_AXES, AcrobotParams, lumped_constants
 from spong_mj.rollout import (
     Plant,
     Sensing,
@@ -37,8 +38,6 @@ from spong_mj.rollout import (
 )
 from spong_mj.xp import Vec
 
-GAIN_AXES = {"kp": "kp", "kd": "kd", "alpha": "alpha", "k1": "k1", "k2": "k2", "k3": "k3", "rho": "capture_level"}
-PLANT_AXES = ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g")  # l2 does not enter eqs. (1)-(2)
 
 
 def plant_with_params(plant: Plant, model: AcrobotModel, values: Mapping[str, object], dtype) -> Plant:
@@ -99,9 +98,12 @@ class BatchRunner:
         noise_sigma: float = 0.0, delay: int = 0, unroll: int = 1, controller_params: AcrobotParams | None = None,
         kernel: str = "auto",
     ):
+        mappable = config.law.number_names() + ("rho",)
         for name in cells.gains:
-            if name not in GAIN_AXES:
-                raise InputError(f"cannot map {name!r}; gain axes: {', '.join(GAIN_AXES)}")
+            if name not in mappable:
+                raise InputError(f"cannot map {name!r}; gain axes: {', '.join(mappable)}")
+        if not config.law.supports("jax"):
+            raise InputError(f"law {config.law.name!r} does not run under JAX (its paths: {', '.join(config.law.paths)})")
         for name in cells.plant:
             if name not in PLANT_AXES:
                 raise InputError(f"cannot vary plant parameter {name!r}; allowed: {', '.join(PLANT_AXES)}")
@@ -112,7 +114,8 @@ class BatchRunner:
         self.dtype = check_dtype(dtype)
         self.cells = cells
         self.devices = jax.devices()
-        self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform)
+        self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
+                                    fused=config.law.supports("fused"))
         self.n_steps = steps_for(duration, dt)
         self.dt = dt
         nominal_params = controller_params or model.params
@@ -132,7 +135,7 @@ class BatchRunner:
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
 
         def cell(values: dict) -> Verdict:
-            g = base_gains._replace(**{GAIN_AXES[k]: values[k] for k in cells.gains})
+            g = with_values(base_gains, {k: values[k] for k in cells.gains})
             p = plant_with_params(plant, model, {k: values[k] for k in cells.plant}, dtype) if cells.plant else plant
             key = jax.random.PRNGKey(values["seed"]) if cells.seed else (jax.random.PRNGKey(0) if sensing.noisy else None)
             # one cell under vmap (scalars), a block of cells in the fused kernel
@@ -198,13 +201,16 @@ class BatchRunner:
 KERNELS = ("auto", "xla", "pallas")
 
 
-def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str) -> str:
+def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str,
+                  fused: bool = True) -> str:
     """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`): auto picks pallas for the
-    analytic engine on a GPU when the batch is one it runs (gains and plant parameters mapped, no sensing)."""
+    analytic engine on a GPU when the batch is one it runs (gains and plant parameters mapped, no sensing,
+    a law whose paths include 'fused')."""
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
     unsupported = [why for why, bad in (("the mjx engine", engine != "analytic"), ("a mapped x0", cells.x0),
-                                        ("observation noise", noise_sigma > 0 or cells.seed), ("a delay", delay > 0))
+                                        ("observation noise", noise_sigma > 0 or cells.seed), ("a delay", delay > 0),
+                                        ("a law without a fused path", not fused))
                    if bad]
     if kernel == "pallas" and unsupported:
         raise InputError(f"the pallas kernel runs the analytic engine without sensing; not with {', '.join(unsupported)}")
@@ -213,7 +219,21 @@ def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_s
     return kernel
 
 
-def grid_inputs(axes: Mapping[str, Sequence[float]]) -> dict[str, np.ndarray]:
-    """The cartesian product of named axes, flattened in C order: {name: (n_cells,)}."""
-    grids = np.meshgrid(*[np.asarray(v, float) for v in axes.values()], indexing="ij")
-    return {name: g.ravel() for name, g in zip(axes, grids)}
+def cell_values(axes: Mapping[str, Sequence[float]], lo: int, hi: int, size: int | None = None, *,
+                seed: bool = False, scale: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:
+    """Cells lo..hi-1 of the cartesian product of named axes (C order), generated from the axes alone
+    (the grid is never built whole): {name: (size,)}, padded to `size` with the last cell.
+
+    scale: factors per axis (plant axes are factors of nominal values); seed: add 'seed', the
+    cell's flat index (uint32), the noise seed of the cell."""
+    index = np.arange(lo, hi)
+    if size is not None and size > len(index):
+        index = np.concatenate([index, np.full(size - len(index), hi - 1)])
+    shape = tuple(len(v) for v in axes.values())
+    picks = np.unravel_index(index, shape)
+    scale = scale or {}
+    out = {name: np.asarray(values, float)[pick] * scale.get(name, 1.0)
+           for (name, values), pick in zip(axes.items(), picks)}
+    if seed:
+        out["seed"] = index.astype(np.uint32)
+    return out

@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 
-from spong_mj.params import InputError
 from spong_mj.xp import namespace
 
 # qpos = q_paper + QPOS_OFFSET
@@ -57,48 +56,3 @@ def upright_error(x):
     return xp.stack(
         [wrap(x[..., 0] - UPRIGHT[0]), wrap(x[..., 1]), x[..., 2], x[..., 3]], axis=-1
     )
-
-
-def parse_state(text: str, name: str = "--x0") -> np.ndarray:
-    """Parse 'q1,q2,dq1,dq2' (paper coordinates, rad and rad/s); 'pi' is understood."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 4:
-        raise InputError(f"{name} expects 4 comma-separated numbers q1,q2,dq1,dq2, got {text!r}")
-    values = []
-    for part in parts:
-        try:
-            values.append(float(eval_number(part)))
-        except ValueError:
-            raise InputError(f"{name}: {part!r} is not a number (q1,q2,dq1,dq2)") from None
-    if not all(math.isfinite(v) for v in values):
-        raise InputError(f"{name} must be finite, got {text!r}")
-    return np.asarray(values)
-
-
-def eval_number(text: str) -> float:
-    """A number written as arithmetic of literals and pi: '1.5', '-pi/2', '-pi/2+0.1', '0.5*pi'."""
-    try:
-        return float(text)
-    except ValueError:
-        pass
-    import ast
-    import operator
-
-    ops = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-           ast.USub: operator.neg, ast.UAdd: operator.pos}
-
-    def ev(node):
-        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-            return float(node.value)
-        if isinstance(node, ast.Name) and node.id == "pi":
-            return math.pi
-        if isinstance(node, ast.BinOp) and type(node.op) in ops:
-            return ops[type(node.op)](ev(node.left), ev(node.right))
-        if isinstance(node, ast.UnaryOp) and type(node.op) in ops:
-            return ops[type(node.op)](ev(node.operand))
-        raise ValueError(text)
-
-    try:
-        return ev(ast.parse(text.strip().lower(), mode="eval").body)
-    except (SyntaxError, ZeroDivisionError, RecursionError):
-        raise ValueError(text) from None

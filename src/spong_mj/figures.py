@@ -21,7 +21,8 @@ from spong_mj import analytic
 from spong_mj.cli import Parser, run
 from spong_mj.controllers import ControllerConfig
 from spong_mj.model import AcrobotModel, load_model
-from spong_mj.params import InputError, Lumped
+from spong_mj.errors import InputError
+from spong_mj.params import Lumped
 from spong_mj.plots import mark_switches, plt, save, stick_strip, wrap_2pi, wrap_pi
 from spong_mj.rollout import Trajectory, simulate
 
@@ -125,14 +126,14 @@ def orbit_levels(model: AcrobotModel, kps: np.ndarray, kds: Sequence[float], x0=
     import jax
     import jax.numpy as jnp
 
-    from spong_mj.controllers import compile_controller
+    from spong_mj.controllers import compile_controller, with_values
     from spong_mj.metrics import SuccessRule
     from spong_mj.rollout import cast_floats, make_plant, rollout_jit
 
     law, gains, nominal = compile_controller(ControllerConfig.for_law("pfl1", switch=False), model.params)
     engine, plant = make_plant("analytic", model, model.params, jnp.float64)
     KD, KP = np.meshgrid(np.asarray(kds, float), np.asarray(kps, float), indexing="ij")
-    batch = gains._replace(kp=jnp.asarray(KP.ravel()), kd=jnp.asarray(KD.ravel()))
+    batch = with_values(gains, {"kp": jnp.asarray(KP.ravel()), "kd": jnp.asarray(KD.ravel())})
     batch = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a, jnp.float64), KP.size), batch)
     n = int(round(duration / 1e-3))
 

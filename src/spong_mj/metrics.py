@@ -18,7 +18,7 @@ import numpy as np
 
 from spong_mj.controllers import BALANCE
 from spong_mj.coords import upright_error
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 from spong_mj.xp import namespace
 
 COMPLETED, DIVERGED = 0, 1  # status codes

@@ -22,7 +22,8 @@ import mujoco
 import numpy as np
 
 from spong_mj.coords import paper_to_mujoco
-from spong_mj.params import AcrobotParams, InputError
+from spong_mj.errors import InputError
+from spong_mj.params import AcrobotParams
 
 JOINTS = ("shoulder", "elbow")
 BODIES = ("link1", "link2")

@@ -12,13 +12,7 @@ import dataclasses
 import math
 from typing import Any, Mapping, NamedTuple
 
-
-class InputError(ValueError):
-    """Bad user input: a value, file or option that the package refuses.
-
-    The command-line tools print these as one line and exit non-zero; anything
-    else that escapes is a bug and keeps its traceback.
-    """
+from spong_mj.errors import InputError
 
 
 # Names, units and meaning, in the paper's notation.
@@ -33,6 +27,10 @@ PARAM_DOCS: dict[str, str] = {
     "I2": "moment of inertia of link 2 about its centre of mass [kg m^2]",
     "g": "gravitational acceleration [m/s^2]",
 }
+
+
+# The parameters a simulated plant can vary (l2 does not enter eqs. (1)-(2)).
+PLANT_AXES = ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g")
 
 
 class Lumped(NamedTuple):
@@ -135,18 +133,3 @@ class AcrobotParams:
 PAPER_TABLE1 = AcrobotParams(
     m1=1.0, m2=1.0, l1=1.0, l2=2.0, lc1=0.5, lc2=1.0, I1=0.083, I2=0.33, g=9.8
 )
-
-
-def parse_assignment(text: str) -> tuple[str, float]:
-    """Parse 'NAME=VALUE' (as given to --set) into (name, value)."""
-    name, sep, value = text.partition("=")
-    name = name.strip()
-    if not sep or not name:
-        raise InputError(f"--set expects NAME=VALUE, got {text!r}")
-    if name not in PARAM_DOCS:
-        raise InputError(f"unknown parameter {name!r} in --set; allowed: {', '.join(PARAM_DOCS)}")
-    try:
-        number = float(value)
-    except ValueError:
-        raise InputError(f"--set {name}: {value!r} is not a number") from None
-    return name, number

@@ -67,7 +67,7 @@ from spong_mj.controllers import BALANCE, ControllerConfig  # noqa: E402
 from spong_mj.coords import paper_to_mujoco, parse_state  # noqa: E402
 from spong_mj.metrics import DIVERGED, SuccessRule  # noqa: E402
 from spong_mj.model import TIP_SITE, AcrobotModel, load_model, set_state  # noqa: E402
-from spong_mj.params import InputError  # noqa: E402
+from spong_mj.errors import InputError  # noqa: E402
 from spong_mj.results import atomic_path, check_writable, load_map, load_trajectory  # noqa: E402
 from spong_mj.rollout import Trajectory, simulate  # noqa: E402
 from spong_mj.simulate import summary  # noqa: E402

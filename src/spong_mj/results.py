@@ -14,12 +14,13 @@ import os
 import platform
 import subprocess
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
-from spong_mj.params import InputError
+from spong_mj.errors import InputError
 
 TRAJECTORY_ARRAYS = ("t", "q1", "q2", "dq1", "dq2", "tau", "mode", "energy")
 
@@ -70,16 +71,26 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Pat
     return path
 
 
-def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+def _existing_file(path: str | Path) -> Path:
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a folder, not a file")
     if not path.is_file():
         raise InputError(f"file not found: {path}")
+    return path
+
+
+def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    path = _existing_file(path)
     try:
         with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an .npz archive")
             arrays = {k: z[k] for k in z.files if k != "meta"}
             meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"cannot read {path}: {exc}") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        why = "not an .npz archive" if "pickled" in str(exc) else str(exc)
+        raise InputError(f"cannot read {path}: truncated, corrupted or not a spong_mj .npz file ({why})") from None
     return arrays, meta
 
 
@@ -150,50 +161,74 @@ def git_revision() -> str | None:
 MAP_ARRAYS = ("captured", "t_capture", "final_error", "peak_torque", "peak_energy", "n_captures", "status")
 
 
-def save_map(path: str | Path, coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray], meta: dict) -> Path:
-    """A gain map: coordinates (1-D, one per axis, in axis order), arrays over those axes, meta.
+def map_dataset(coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray], meta: dict):
+    """A gain map as an xarray.Dataset: 1-D coordinates (one per axis, in axis order), data
+    variables over the leading axes (all of them; robust_fraction: the gain axes), attrs = meta
+    (with meta['axes'], the axis order)."""
+    import xarray as xr
+
+    dims = tuple(coords)
+    return xr.Dataset({k: (dims[:np.ndim(v)], np.asarray(v)) for k, v in arrays.items()},
+                      coords={k: np.asarray(v) for k, v in coords.items()}, attrs={**meta, "axes": list(dims)})
+
+
+def map_axes(ds) -> list[str]:
+    """The axis names of a map, in order."""
+    return list(ds.attrs.get("axes") or ds[MAP_ARRAYS[0]].dims)
+
+
+def save_map(path: str | Path, ds) -> Path:
+    """Write a gain map (a Dataset of `map_dataset`) atomically.
 
     .npz: the coordinates and arrays as named arrays, meta as a JSON string under 'meta'
     (the axis order under meta['axes']).  .nc: a netCDF (classic, via xarray's scipy
     backend) Dataset with the same names and the JSON string as attribute 'meta'.
     """
     path = Path(path)
-    meta = {**meta, "axes": list(coords)}
+    axes = map_axes(ds)
+    meta = {**ds.attrs, "axes": axes}
     if path.suffix == ".nc":
-        import xarray as xr
-
-        dims = tuple(coords)
-        ds = xr.Dataset({k: (dims, np.asarray(v)) for k, v in arrays.items()},
-                        coords={k: np.asarray(v) for k, v in coords.items()},
-                        attrs={"meta": json.dumps(meta, default=_json_default)})
+        out = ds.copy()
+        out.attrs = {"meta": json.dumps(meta, default=_json_default)}
         with atomic_path(path) as tmp:
-            ds.to_netcdf(tmp, engine="scipy")
+            out.to_netcdf(tmp, engine="scipy")
         return path
-    return save_npz(path, {**coords, **arrays}, meta)
+    arrays = {k: ds[k].values for k in axes}
+    arrays.update({k: ds[k].values for k in ds.data_vars})
+    return save_npz(path, arrays, meta)
 
 
-def load_map(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
-    """(coords, arrays, meta) of a gain map written by save_map (.npz or .nc)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"file not found: {path}")
+def open_map(path: str | Path):
+    """A gain map written by save_map (.npz or .nc, old files included) as a Dataset."""
+    path = _existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr
 
         try:
-            with xr.open_dataset(path, engine="scipy") as ds:
-                meta = json.loads(ds.attrs["meta"])
-                coords = {k: ds[k].values for k in meta["axes"]}
-                arrays = {k: ds[k].values for k in ds.data_vars}
+            with xr.open_dataset(path, engine="scipy") as f:
+                meta = json.loads(f.attrs["meta"])
+                coords = {k: f[k].values for k in meta["axes"]}
+                arrays = {k: f[k].values for k in f.data_vars}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InputError(f"cannot read {path} as a spong_mj gain map: {exc}") from None
     else:
         data, meta = load_npz(path)
-        if "axes" not in meta:
+        if "axes" not in meta or any(k not in data for k in meta["axes"]):
             raise InputError(f"{path} is not a spong_mj gain map (no 'axes' in its meta)")
         coords = {k: data[k] for k in meta["axes"]}
         arrays = {k: v for k, v in data.items() if k not in coords}
     missing = [k for k in MAP_ARRAYS if k not in arrays]
     if missing:
         raise InputError(f"{path} is not a spong_mj gain map: missing arrays {', '.join(missing)}")
-    return coords, arrays, meta
+    shape = tuple(len(c) for c in coords.values())
+    bad = [k for k, v in arrays.items() if v.shape != shape[:v.ndim]]
+    if bad:
+        raise InputError(f"{path} is not a consistent gain map: array {bad[0]!r} has shape {arrays[bad[0]].shape},"
+                         f" its axes {shape}")
+    return map_dataset(coords, arrays, meta)
+
+
+def map_parts(ds) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
+    """(coords, arrays, meta) of a map Dataset as plain NumPy arrays and a dict."""
+    axes = map_axes(ds)
+    return {k: ds[k].values for k in axes}, {k: ds[k].values for k in ds.data_vars}, dict(ds.attrs)

@@ -21,7 +21,8 @@ from spong_mj.batch import GAIN_AXES, BatchRunner, CellSpec, grid_inputs
 from spong_mj.cli import Parser, nonnegative_float, positive_float, run, table
 from spong_mj.controllers import ControllerConfig
 from spong_mj.metrics import SuccessRule
-from spong_mj.params import InputError, parse_assignment
+from spong_mj.errors import InputError
+from spong_mj.params import parse_assignment
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
 

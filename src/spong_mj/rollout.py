@@ -33,7 +33,7 @@ from spong_mj import analytic, controllers, metrics
 from spong_mj.controllers import (
     ControllerConfig,
     Gains,
-    Law,
+    Loop,
     Nominal,
     compile_controller,
 )
@@ -48,7 +48,8 @@ from spong_mj.model import (
     put_mjx,
     set_state,
 )
-from spong_mj.params import AcrobotParams, InputError, Lumped
+from spong_mj.errors import InputError
+from spong_mj.params import AcrobotParams, Lumped
 from spong_mj.xp import VEC, Vec, as_vec, namespace
 
 ENGINES = ("mujoco", "mjx", "analytic")
@@ -112,7 +113,7 @@ class Carry(NamedTuple):
 
 
 def rollout(
-    engine: Engine, law: Law, rule: SuccessRule, n_steps: int, dt: float, record: bool,
+    engine: Engine, law: Loop, rule: SuccessRule, n_steps: int, dt: float, record: bool,
     plant: Plant, gains: Gains, nominal: Nominal, x0,
     sensing: Sensing = Sensing(), noise_sigma=0.0, key=None, controller_plant: Plant | None = None,
     unroll: int = 1,
@@ -345,7 +346,7 @@ def simulate(
 
 
 def simulate_mujoco(
-    model: AcrobotModel, law: Law, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
+    model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
     rule: SuccessRule,
 ):
     """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict."""

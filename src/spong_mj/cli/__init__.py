@@ -8,7 +8,8 @@ import math
 import sys
 from typing import Callable, Sequence
 
-from spong_mj.params import InputError
+from spong_mj.cli.parsing import eval_number
+from spong_mj.errors import InputError
 
 
 class Parser(argparse.ArgumentParser):
@@ -116,29 +117,68 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
 
 
 def load_model_from_args(args):
+    from spong_mj.cli.parsing import parse_assignment
     from spong_mj.model import load_model
-    from spong_mj.params import parse_assignment
 
     return load_model(args.model, dict(parse_assignment(s) for s in args.overrides))
 
 
+CONTROLLER_HELP = ("pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"
+                   " lqr: balance only; or a law of your own as an import path MODULE:NAME (default pfl1)")
+
+
+def gain_type(gain):
+    """The argparse type of a gain option: its range's check where a standard one fits."""
+    if gain.lo == 0 and math.isinf(gain.hi):
+        return nonnegative_float if gain.closed_lo else positive_float
+    return finite_float
+
+
+def add_law_args(group, axes: bool = False) -> None:
+    """The built-in laws' gains, settings and options as options (None: the law's default), and
+    --gain NAME=VALUE for any law's.  axes: values are map axes (LO:HI:N, A,B,C or a number)."""
+    from spong_mj.laws import BUILTIN_LAWS, builtin_numbers
+
+    for name, gain in builtin_numbers().items():
+        users = "/".join(law.name for law in BUILTIN_LAWS.values() if name in law.number_names())
+        if axes:
+            group.add_argument(f"--{name.replace('_', '-')}", metavar="LO:HI:N", default=None,
+                               help=f"{gain.doc} ({users}) axis (or A,B,C or a number)")
+        else:
+            group.add_argument(f"--{name.replace('_', '-')}", type=gain_type(gain), default=None,
+                               help=f"{gain.doc} ({users}; default: the law's documented setting)")
+    options = {o.name: o for law in BUILTIN_LAWS.values() for o in law.options}
+    for name, option in options.items():
+        group.add_argument(f"--{name}", choices=option.choices, default=None, help=f"{option.doc} (default {option.default})")
+    group.add_argument("--gain", action="append", default=None, metavar="NAME=" + ("LO:HI:N" if axes else "VALUE"),
+                       help="a gain, setting or option of any law by name, repeatable (for laws of your own)")
+
+
+def law_values(args, axes: bool = False) -> dict:
+    """The gain/setting/option values given on the command line (name -> text, number or choice)."""
+    from spong_mj.laws import BUILTIN_LAWS, builtin_numbers
+
+    names = list(builtin_numbers()) + [o.name for law in BUILTIN_LAWS.values() for o in law.options]
+    values = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    for text in getattr(args, "gain", None) or []:
+        name, sep, value = text.partition("=")
+        name = name.strip()
+        if not sep or not name.isidentifier():
+            raise InputError(f"--gain expects NAME={'LO:HI:N' if axes else 'VALUE'}, got {text!r}")
+        if name in values:
+            raise InputError(f"--gain {name}: given twice")
+        values[name] = value.strip()
+    return values
+
+
 def add_controller_args(parser: argparse.ArgumentParser, gains: bool = True) -> None:
     """--controller, its gains (None: the law's documented default), capture, switch, limits."""
-    from spong_mj.controllers import FEEDBACK, LAWS, REFERENCES
+    from spong_mj.controllers import FEEDBACK
 
     g = parser.add_argument_group("controller")
-    g.add_argument("--controller", choices=LAWS, default="pfl1",
-                   help="pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"
-                        " lqr: balance only (default pfl1)")
+    g.add_argument("--controller", default="pfl1", metavar="LAW", help=CONTROLLER_HELP)
     if gains:
-        for name, doc in (("kp", "proportional gain of Sigma1/Sigma2"), ("kd", "derivative gain of Sigma1/Sigma2"),
-                          ("alpha", "Sigma2 reference amplitude [rad]"), ("k1", "energy law: q2 gain"),
-                          ("k2", "energy law: dq2 gain"), ("k3", "energy law: energy-pumping gain")):
-            g.add_argument(f"--{name}", type=nonnegative_float if name == "k3" else positive_float,
-                           help=f"{doc} (default: the controller's documented setting)")
-    g.add_argument("--reference", choices=REFERENCES, default="atan",
-                   help="Sigma2 reference shape q2d = alpha f(dq1): atan (eq. 34), sat or sgn (default atan)")
-    g.add_argument("--q1-des", type=finite_float, default=math.pi / 2, help="Sigma1 target q1 [rad] (default pi/2)")
+        add_law_args(g)
     g.add_argument("--capture", default="30",
                    help="capture region: RHO or lyapunov:RHO (x~'Sx~ < RHO) or box:ANGLE,RATE (default 30)")
     g.add_argument("--release", type=positive_float, default=math.inf,
@@ -150,15 +190,21 @@ def add_controller_args(parser: argparse.ArgumentParser, gains: bool = True) -> 
 
 
 def controller_from_args(args):
+    """The ControllerConfig of the options; a gain or option the law does not have is refused."""
     from spong_mj.controllers import Capture, ControllerConfig
+    from spong_mj.laws import resolve_law
 
+    law = resolve_law(args.controller)
     capture = dataclasses.replace(Capture.parse(args.capture), release=args.release)
-    gains = {n: getattr(args, n) for n in ("kp", "kd", "alpha", "k1", "k2", "k3")
-             if getattr(args, n, None) is not None}
-    return ControllerConfig.for_law(
-        args.controller, **gains, reference=args.reference, q1_des=args.q1_des, capture=capture,
-        switch=not args.no_switch, torque_limit=args.torque_limit, feedback=args.feedback,
-    )
+    values = law_values(args)
+    for name, value in values.items():
+        if isinstance(value, str) and name not in {o.name for o in law.options}:
+            try:
+                values[name] = float(eval_number(value))
+            except ValueError:
+                raise InputError(f"--gain {name}: {value!r} is not a number") from None
+    return ControllerConfig(law, **values, capture=capture, switch=not args.no_switch,
+                            torque_limit=args.torque_limit, feedback=args.feedback)
 
 
 def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:

@@ -1,0 +1,94 @@
+"""The resumable chunk store of a gain map: finished chunks on disk, so an interrupted map resumes.
+
+A store is a folder (by the command line: `OUT.partial/`) holding `manifest.json`
+(what the map is: its configuration's fingerprint, the physics hash, the cell
+count and the chunk size) and one `chunk_NNNNNN.npz` per finished chunk, each
+written atomically.  A store made by a different configuration is refused; a
+chunk that cannot be read back (truncated, corrupted) is dropped with a warning
+and computed again.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from spong_mj.errors import InputError
+from spong_mj.results import load_npz, save_npz
+
+
+class ChunkStore:
+    """Finished chunks of one map under `folder` (created if missing)."""
+
+    def __init__(self, folder: str | Path, manifest: dict, arrays: tuple[str, ...], log: Callable[[str], None]):
+        self.folder = Path(folder)
+        self.manifest = manifest
+        self.arrays = arrays
+        self.log = log
+        self.done = self._open()
+
+    def _chunk_path(self, i: int) -> Path:
+        return self.folder / f"chunk_{i:06d}.npz"
+
+    def _open(self) -> set[int]:
+        mf = self.folder / "manifest.json"
+        if not self.folder.exists():
+            try:
+                self.folder.mkdir(parents=True)
+                mf.write_text(json.dumps(self.manifest))
+            except OSError as exc:
+                raise InputError(f"cannot create the checkpoint folder {self.folder}: {exc.strerror}") from None
+            return set()
+        if not self.folder.is_dir():
+            raise InputError(f"checkpoint {self.folder} exists and is not a folder")
+        try:
+            old = json.loads(mf.read_text())
+        except (OSError, ValueError):
+            old = None
+        if old != self.manifest:
+            raise InputError(
+                f"{self.folder} holds an interrupted sweep of a different configuration (or chunk size);"
+                " rerun that command to finish it, or delete the folder"
+            )
+        done = set()
+        for p in sorted(self.folder.glob("chunk_*.npz")):
+            try:
+                i = int(p.stem.split("_")[1])
+            except (IndexError, ValueError):
+                continue
+            if self._valid(p, i):
+                done.add(i)
+            else:
+                self.log(f"warning: {p} is unreadable or incomplete; computing that chunk again")
+                p.unlink(missing_ok=True)
+        if done:
+            self.log(f"resuming: {len(done)} finished chunk(s) found in {self.folder}")
+        return done
+
+    def _valid(self, path: Path, i: int) -> bool:
+        n_cells, chunk = self.manifest["n_cells"], self.manifest["chunk"]
+        lo, hi = i * chunk, min(n_cells, (i + 1) * chunk)
+        if not 0 <= lo < n_cells:
+            return False
+        try:
+            arrays, meta = load_npz(path)
+        except InputError:
+            return False
+        return (meta.get("lo"), meta.get("hi")) == (lo, hi) and all(
+            k in arrays and arrays[k].shape == (hi - lo,) for k in self.arrays)
+
+    def save(self, i: int, result: dict[str, np.ndarray], lo: int, hi: int) -> None:
+        save_npz(self._chunk_path(i), result, {"chunk": i, "lo": lo, "hi": hi})
+        self.done.add(i)
+
+    def assemble(self, n_chunks: int) -> dict[str, np.ndarray]:
+        """The flat (n_cells,) arrays of all chunks, in order."""
+        parts = [load_npz(self._chunk_path(i))[0] for i in range(n_chunks)]
+        return {k: np.concatenate([p[k] for p in parts]) for k in self.arrays}
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)

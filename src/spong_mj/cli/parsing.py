@@ -1,0 +1,139 @@
+"""Text to values: what the command lines and TOML files accept, parsed into the library's arguments.
+
+'LO:HI:N' axes, 'NAME=VALUE' parameter assignments, 'NAME=±PCT:N' plant variations,
+'q1,q2,dq1,dq2' states and numbers written as arithmetic of literals and pi.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from spong_mj.errors import InputError
+from spong_mj.params import PARAM_DOCS, PLANT_AXES
+
+
+def parse_assignment(text: str) -> tuple[str, float]:
+    """Parse 'NAME=VALUE' (as given to --set) into (name, value)."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise InputError(f"--set expects NAME=VALUE, got {text!r}")
+    if name not in PARAM_DOCS:
+        raise InputError(f"unknown parameter {name!r} in --set; allowed: {', '.join(PARAM_DOCS)}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise InputError(f"--set {name}: {value!r} is not a number") from None
+    return name, number
+
+
+def parse_state(text: str, name: str = "--x0") -> np.ndarray:
+    """Parse 'q1,q2,dq1,dq2' (paper coordinates, rad and rad/s); 'pi' is understood."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 4:
+        raise InputError(f"{name} expects 4 comma-separated numbers q1,q2,dq1,dq2, got {text!r}")
+    values = []
+    for part in parts:
+        try:
+            values.append(float(eval_number(part)))
+        except ValueError:
+            raise InputError(f"{name}: {part!r} is not a number (q1,q2,dq1,dq2)") from None
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{name} must be finite, got {text!r}")
+    return np.asarray(values)
+
+
+def eval_number(text: str) -> float:
+    """A number written as arithmetic of literals and pi: '1.5', '-pi/2', '-pi/2+0.1', '0.5*pi'."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    import ast
+    import operator
+
+    ops = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+           ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+    def ev(node):
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.BinOp) and type(node.op) in ops:
+            return ops[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in ops:
+            return ops[type(node.op)](ev(node.operand))
+        raise ValueError(text)
+
+    try:
+        return ev(ast.parse(text.strip().lower(), mode="eval").body)
+    except (SyntaxError, ZeroDivisionError, RecursionError):
+        raise ValueError(text) from None
+
+
+def parse_axis(value: Any, name: str) -> tuple[float, ...]:
+    """An axis: 'LO:HI:N' (inclusive, like numpy.linspace), a single number, or a list ('A,B,C' or a TOML list)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        values = [_number(v, name) for v in np.asarray(value, dtype=object).ravel()]
+        if not values:
+            raise InputError(f"--{name}: an empty list of values")
+        return tuple(values)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (_number(value, name),)
+    if not isinstance(value, str):
+        raise InputError(f"--{name}: expected LO:HI:N or a number, got {value!r}")
+    if "," in value:
+        return parse_axis([v.strip() for v in value.split(",")], name)
+    parts = value.split(":")
+    if len(parts) == 1:
+        return (_number(parts[0], name),)
+    if len(parts) != 3:
+        raise InputError(f"--{name} {value!r}: expected LO:HI:N (inclusive) or a single number")
+    lo, hi = _number(parts[0], name), _number(parts[1], name)
+    try:
+        n = int(parts[2])
+    except ValueError:
+        raise InputError(f"--{name} {value!r}: N must be a whole number, got {parts[2]!r}") from None
+    if n <= 0:
+        raise InputError(f"--{name} {value!r}: N must be >= 1, got {n}")
+    if lo > hi:
+        raise InputError(f"--{name} {value!r}: LO must not exceed HI ({lo:g} > {hi:g})")
+    if n == 1 and lo != hi:
+        raise InputError(f"--{name} {value!r}: N = 1 needs LO = HI (or give a single number)")
+    return tuple(float(v) for v in np.linspace(lo, hi, n))
+
+
+def _number(v: Any, name: str) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        try:
+            x = float(eval_number(v)) if isinstance(v, str) else math.nan
+        except ValueError:
+            raise InputError(f"--{name}: {v!r} is not a number") from None
+        if not isinstance(v, str):
+            raise InputError(f"--{name}: {v!r} is not a number") from None
+    if not math.isfinite(x):
+        raise InputError(f"--{name}: {v!r} is not finite")
+    return x
+
+
+def parse_vary(text: str) -> tuple[str, float, int]:
+    """'NAME=±PCT:N' (also '+-PCT:N' or 'PCT:N'): N plants with NAME scaled by 1 + linspace(-PCT, PCT, N) %."""
+    name, sep, rest = str(text).partition("=")
+    name = name.strip()
+    if not sep or name not in PLANT_AXES:
+        raise InputError(f"--vary {text!r}: expected NAME=±PCT:N with NAME in {', '.join(PLANT_AXES)}")
+    rest = rest.strip().lstrip("±").removeprefix("+-").removeprefix("+/-")
+    pct, sep, n = rest.partition(":")
+    try:
+        pct_v, n_v = float(pct.rstrip("%")), int(n)
+    except ValueError:
+        raise InputError(f"--vary {text!r}: expected NAME=±PCT:N, e.g. m2=±10:5") from None
+    if not (math.isfinite(pct_v) and 0 <= pct_v < 100) or n_v < 1:
+        raise InputError(f"--vary {text!r}: PCT must lie in [0, 100) and N >= 1")
+    return name, pct_v, n_v

@@ -1,0 +1,254 @@
+"""`python -m spong_mj.sweep`: maps of where the swing-up is captured and balanced, over the gains.
+
+Batches of closed-loop rollouts on MJX (or the analytic JAX engine), one
+jit(vmap(...)) over the cells of a grid of gains, chunked, sharded over all local
+devices, resumable.  With no arguments it runs the embedded default map (Sigma1
+over kp x kd around the paper's gains) sized for a 2-core CPU in a few minutes.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any, Sequence
+
+from spong_mj.cli import CONTROLLER_HELP, Parser, add_law_args, law_values, nonnegative_float, positive_float, \
+    positive_int, run
+from spong_mj.cli.parsing import parse_assignment, parse_axis, parse_state, parse_vary
+from spong_mj.errors import InputError
+
+# keys of a TOML file beyond the map's own (SweepConfig): what the command line does with the map
+RUN_KEYS = ("preset", "out", "verify", "no_progress")
+ACTIONS = ("show", "compare", "config")  # command-line only: they replace the sweep or name the file
+
+
+def config_from_mapping(values: dict[str, Any], source: str):
+    """A SweepConfig from option values as text or TOML values (LO:HI:N axes, 'pi' arithmetic,
+    NAME=VALUE, NAME=±PCT:N), refusing unknown keys."""
+    from spong_mj.gainmap import FIELD_NAMES, sweep_config
+    from spong_mj.laws import builtin_numbers, resolve_law
+
+    values = {k.replace("-", "_"): v for k, v in values.items()}
+    law = resolve_law(str(values.get("controller", "pfl1")))
+    gain_keys = set(builtin_numbers()) | set(law.number_names()) | {"rho"}
+    option_keys = {"reference"} | {o.name for o in law.options}
+    unknown = sorted(set(values) - set(FIELD_NAMES) - gain_keys - option_keys)
+    if unknown:
+        allowed = ", ".join(FIELD_NAMES + tuple(sorted(gain_keys)) + tuple(sorted(option_keys)))
+        raise InputError(f"{source}: unknown key {unknown[0]!r}; allowed: {allowed}")
+    kw: dict[str, Any] = {}
+    for key, v in values.items():
+        if key in gain_keys:
+            kw[key] = parse_axis(v, key)
+        elif key == "x0":
+            text = v if isinstance(v, str) else ",".join(map(str, v))
+            kw[key] = tuple(float(a) for a in parse_state(text))
+        elif key in ("set", "plant_set"):
+            items = [v] if isinstance(v, str) else list(v)
+            kw[key] = tuple(parse_assignment(s) for s in items)
+        elif key == "vary":
+            items = [v] if isinstance(v, str) else list(v)
+            kw[key] = tuple(parse_vary(s) for s in items)
+        elif key in ("release", "torque_limit"):  # inf: none
+            try:
+                kw[key] = float(v)
+            except (TypeError, ValueError):
+                raise InputError(f"--{key.replace('_', '-')}: {v!r} is not a number") from None
+            if math.isnan(kw[key]):
+                raise InputError(f"--{key.replace('_', '-')}: {v!r} is not a number")
+        elif key in ("duration", "dt", "window", "tol", "hold_tol", "obs_noise"):
+            number = parse_axis(v, key.replace("_", "-"))
+            if len(number) != 1:
+                raise InputError(f"--{key.replace('_', '-')}: expected one number, got {v!r}")
+            kw[key] = number[0]
+        elif key in ("chunk", "delay", "noise_samples", "unroll"):
+            if isinstance(v, bool) or not isinstance(v, (int, str)) or not str(v).lstrip("-").isdigit():
+                raise InputError(f"{source}: {key} must be a whole number, got {v!r}")
+            kw[key] = int(v)
+        else:
+            kw[key] = str(v)
+    for key in ("duration", "dt"):
+        if key in kw and kw[key] <= 0:
+            raise InputError(f"--{key} must be > 0, got {kw[key]:g}")
+    for key in ("release", "torque_limit"):
+        if key in kw and not kw[key] > 0:
+            raise InputError(f"--{key.replace('_', '-')} must be > 0, got {kw[key]:g}")
+    if kw.get("obs_noise", 0) < 0 or kw.get("delay", 0) < 0:
+        raise InputError("--obs-noise and --delay must be >= 0")
+    return sweep_config(**kw)
+
+
+def load_toml(path: str) -> dict[str, Any]:
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"config file {p} is a folder, not a file")
+    if not p.is_file():
+        raise InputError(f"config file not found: {p}")
+    try:
+        with open(p, "rb") as f:
+            return tomllib.load(f)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot parse {p} as TOML: {exc}") from None
+
+
+def build_parser() -> Parser:
+    from spong_mj.controllers import FEEDBACK
+    from spong_mj.gainmap import ENGINES, PRESETS
+    from spong_mj.batch import KERNELS
+    from spong_mj.params import PLANT_AXES
+
+    p = Parser(prog="python -m spong_mj.sweep", description=__doc__.split("\n\n")[0].split(": ", 1)[1],
+               epilog="Axes take LO:HI:N (inclusive, like numpy.linspace) or a single number. "
+                      "Options override --config, which overrides --preset. Results: sweeps/<preset>_<controller>.npz"
+                      " (or --out), a heatmap PNG beside it.")
+    p.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help="default: sized for a 2-core CPU (Sigma1: kp 4:48:23 x kd 1:15:29);"
+                        " large: for a GPU (Sigma1: 256 x 256 cells)")
+    p.add_argument("--config", metavar="FILE.toml", help="the same options as a TOML file (keys as the long options)")
+    p.add_argument("--controller", default=None, metavar="LAW", help=CONTROLLER_HELP.replace("lqr: balance only; ", ""))
+    g = p.add_argument_group("gain axes")
+    add_law_args(g, axes=True)
+    g.add_argument("--rho", metavar="LO:HI:N", default=None, help="capture-level axis (lyapunov capture x~'Sx~ < rho)")
+    p.add_argument("--capture", default=None, help="RHO, lyapunov:RHO or box:ANGLE,RATE (default 30)")
+    p.add_argument("--release", type=positive_float, default=None, help="release back to swing-up above x~'Sx~")
+    p.add_argument("--torque-limit", type=positive_float, default=None, help="|tau| limit [N m] (default none)")
+    p.add_argument("--feedback", choices=FEEDBACK, default=None, help="continuous (default) or zoh")
+    p.add_argument("--duration", type=positive_float, default=None, help="simulated time per cell [s] (default 20)")
+    p.add_argument("--dt", type=positive_float, default=None, help="RK4 step [s] (default 0.001)")
+    p.add_argument("--x0", default=None, help="initial state q1,q2,dq1,dq2 (default -pi/2+0.1,0,0,0)")
+    p.add_argument("--window", type=nonnegative_float, default=None, help="success: final window [s] (default 2)")
+    p.add_argument("--tol", type=positive_float, default=None, help="success: angle tolerance [rad] (default 0.05)")
+    p.add_argument("--hold-tol", type=positive_float, default=None, help="success: max error after capture (default pi/2)")
+    p.add_argument("--engine", choices=ENGINES, default=None, help="mjx (default) or analytic (pure JAX eqs. 1-2)")
+    p.add_argument("--kernel", choices=KERNELS, default=None,
+                   help="analytic engine: xla (jit of vmap) or pallas (one fused GPU kernel); auto (default):"
+                        " pallas on a GPU where it applies (no --delay/--obs-noise), else xla")
+    p.add_argument("--dtype", choices=("float32", "float64"), default=None, help="default float32")
+    p.add_argument("--chunk", type=positive_int, default=None, help="cells per batch (default: 256 per CPU, 65536 per GPU)")
+    p.add_argument("--unroll", type=positive_int, default=None, help="RK4 steps fused per scan iteration (default 1)")
+    p.add_argument("--model", metavar="PATH", default=None, help="MJCF (default models/acrobot.xml)")
+    p.add_argument("--set", action="append", default=None, metavar="NAME=VALUE", help="model parameter (plant and controller)")
+    p.add_argument("--plant-set", action="append", default=None, metavar="NAME=VALUE",
+                   help="simulated plant's parameter only; the controller keeps the nominal model")
+    p.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
+                   help=f"plant parameter axis: N plants with NAME x (1 + linspace(-PCT, PCT, N)/100); names {', '.join(PLANT_AXES)}")
+    p.add_argument("--obs-noise", type=nonnegative_float, default=None, help="std of Gaussian noise on the measured state")
+    p.add_argument("--delay", type=int, default=None, help="controller sees the state this many steps late")
+    p.add_argument("--noise-samples", type=positive_int, default=None, help="noise realizations per gain cell")
+    p.add_argument("--out", metavar="FILE", default=None, help="result .npz (default) or .nc")
+    p.add_argument("--verify", type=int, default=None, metavar="N", help="re-simulate N random cells on MuJoCo C")
+    p.add_argument("--no-progress", action="store_true", default=None, help="no progress bar")
+    p.add_argument("--show", metavar="FILE", help="re-plot an existing map (and print its summary); no sweep")
+    p.add_argument("--compare", nargs=2, metavar=("A", "B"), help="cell-by-cell agreement of two maps; no sweep")
+    return p
+
+
+def _progress_bar(desc: str, enabled: bool):
+    """A progress(done, total, steps_per_s) callback drawing a tqdm bar on stderr, and its closer."""
+    from tqdm import tqdm
+
+    state = {}
+
+    def progress(done: int, total: int, steps_per_s) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = tqdm(total=total, unit="cell", disable=not enabled, dynamic_ncols=True,
+                                      file=sys.stderr, desc=desc)
+        bar.update(done - bar.n)
+        if steps_per_s:
+            bar.set_postfix_str(f"{steps_per_s:.3g} steps/s")
+
+    return progress, lambda: state.get("bar") and state["bar"].close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from spong_mj.gainmap import PRESETS, SWEEP_LAWS
+
+    args = build_parser().parse_args(argv)
+    if args.show:
+        from spong_mj.analysis import summary
+        from spong_mj.plots import plot_map
+        from spong_mj.results import open_map
+
+        ds = open_map(args.show)
+        png = plot_map(ds, Path(args.show).with_suffix(".png"))
+        print(summary(ds))
+        print(f"wrote {png}")
+        return 0
+    if args.compare:
+        from spong_mj.analysis import compare
+
+        print(compare(*args.compare))
+        return 0
+    file_values = load_toml(args.config) if args.config else {}
+    for key in ACTIONS:
+        if key in file_values:
+            raise InputError(f"{args.config}: {key!r} is a command-line action, not a key of a config file")
+    run_values = {k: file_values.pop(k) for k in RUN_KEYS if k in file_values}
+    skip = ("preset", "config", "out", "verify", "no_progress", "show", "compare", "gain")
+    cli = {k: v for k, v in vars(args).items() if v is not None and k not in skip}
+    cli.update(law_values(args, axes=True))
+    for key in RUN_KEYS:
+        if getattr(args, key) is not None:
+            run_values[key] = getattr(args, key)
+    preset = run_values.get("preset")
+    if preset is not None and preset not in PRESETS:
+        raise InputError(f"{args.config}: preset {preset!r}: allowed {', '.join(PRESETS)}")
+    verify_n = run_values.get("verify", 0)
+    if isinstance(verify_n, bool) or not isinstance(verify_n, int) or verify_n < 0:
+        raise InputError(f"--verify must be a whole number >= 0, got {verify_n!r}")
+    controller = cli.get("controller") or file_values.get("controller") or "pfl1"
+    # a preset applies unless a config file is given without one
+    values: dict[str, Any] = {"controller": controller}
+    if ":" not in str(controller) and controller not in SWEEP_LAWS:
+        raise InputError(f"controller {controller!r}: allowed {', '.join(SWEEP_LAWS)} or MODULE:NAME")
+    if preset and controller not in SWEEP_LAWS:
+        raise InputError(f"--preset {preset}: presets exist for the built-in laws ({', '.join(SWEEP_LAWS)}) only")
+    if (preset or not args.config) and controller in SWEEP_LAWS:
+        values.update(PRESETS[preset or "default"][controller])
+    values.update(file_values)
+    values.update(cli)
+    config = config_from_mapping(values, args.config or "options")
+    out_name = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}.npz"
+    out = run_values.get("out") or Path("sweeps") / out_name
+    return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"), argv=argv)
+
+
+def run_sweep(config, out, verify_n: int, *, progress: bool, argv) -> int:
+    """Compute (or resume) the map into `out`, verify cells, plot, print the summary."""
+    from spong_mj.analysis import summary, verify
+    from spong_mj.gainmap import gain_map
+    from spong_mj.plots import plot_map
+    from spong_mj.results import check_writable, save_map
+
+    out = check_writable(out, (".npz", ".nc"))
+    bar, close = _progress_bar(f"{config.law.name} map", progress)
+    try:
+        ds = gain_map(config, checkpoint=Path(str(out) + ".partial"), out=out, progress=bar, log=print)
+    except KeyboardInterrupt:
+        close()
+        command = shlex.join(["python", "-m", "spong_mj.sweep", *(sys.argv[1:] if argv is None else argv)])
+        sys.stderr.write(f"finished chunks are kept in {out}.partial; resume with: {command}\n")
+        raise
+    close()
+    if verify_n:
+        n = min(verify_n, ds["captured"].size)
+        clamp = f" (the map has {n} cells)" if n < verify_n else ""
+        print(f"verifying {n} random cells on MuJoCo C (float64){clamp} ...")
+        report = verify(ds, n, config=config, log=print)
+        ds.attrs["verify"] = report
+        save_map(out, ds)
+        print(f"verify: {report['agree']} of {report['n']} verdicts agree with MuJoCo C;"
+              f" {report['disagree_on_boundary']} disagreement(s) next to the success boundary,"
+              f" {report['disagree_off_boundary']} elsewhere")
+    png = plot_map(ds, out.with_suffix(".png"))
+    print(summary(ds))
+    print(f"wrote {out} and {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.sweep", main))
