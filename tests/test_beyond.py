@@ -118,7 +118,7 @@ def test_sublevel_estimate_lies_inside_the_sampled_basin(model, tiny_basin):
 
 
 def test_basin_cli(tmp_path, capsys):
-    from spong_mj.basin import main
+    from spong_mj.cli.basin import main
 
     out = tmp_path / "b.npz"
     assert main(["--grid", "5", "--samples", "100", "--level-samples", "100", "--check", "50", "--duration", "4",
@@ -188,7 +188,7 @@ def test_noise_and_delay(tmp_path):
 
 
 def test_robustness_report(tmp_path, capsys):
-    from spong_mj.robustness import main
+    from spong_mj.cli.robustness import main
 
     robust_map = tmp_path / "r.npz"
     sweep_main([*TINY, "--vary", "m2=±10:2", "--out", str(robust_map)])

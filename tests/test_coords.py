@@ -5,7 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from spong_mj.coords import eval_number, mujoco_to_paper, paper_to_mujoco, parse_state, upright_error, wrap
+from spong_mj.cli.parsing import eval_number, parse_state
+from spong_mj.coords import mujoco_to_paper, paper_to_mujoco, upright_error, wrap
 from spong_mj.errors import InputError
 
 

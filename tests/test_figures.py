@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from spong_mj.figures import main, orbit_levels, separatrix_level, zero_dynamics_integral
+from spong_mj.cli.figures import main
+from spong_mj.figures import orbit_levels, separatrix_level, zero_dynamics_integral
 from spong_mj import analytic
 
 

@@ -4,7 +4,8 @@ import pytest
 
 from spong_mj.errors import InputError
 
-from spong_mj.params import PAPER_TABLE1, parse_assignment
+from spong_mj.cli.parsing import parse_assignment
+from spong_mj.params import PAPER_TABLE1
 
 
 def test_table1_values():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from spong_mj.results import load_trajectory
-from spong_mj.simulate import main
+from spong_mj.cli.simulate import main
 
 
 def test_help():
@@ -41,7 +41,7 @@ def test_summary_reports_capture_time(capsys):
     [
         (["--kp", "-3"], "argument --kp: '-3' must be a finite number > 0"),
         (["--kd", "nan"], "argument --kd: 'nan' must be a finite number > 0"),
-        (["--controller", "pid"], "argument --controller: invalid choice: 'pid'"),
+        (["--controller", "pid"], "controller 'pid' unknown; allowed: pfl1, pfl2, energy, lqr"),
         (["--duration", "0"], "argument --duration: '0' must be a finite number > 0"),
         (["--duration", "1.0005"], "whole multiple of dt"),
         (["--x0", "1,2,3"], "--x0 expects 4 comma-separated numbers"),

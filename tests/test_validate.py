@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from spong_mj.validate import main
+from spong_mj.cli.validate import main
 
 
 def test_json_report(capsys):

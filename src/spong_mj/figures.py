@@ -1,11 +1,11 @@
-"""`python -m spong_mj.figures`: the paper's Figs. 2-7 reproduced on the MuJoCo model, as PNGs.
+"""The paper's Figs. 2-7 reproduced on the MuJoCo model, as PNGs (`python -m spong_mj.figures`).
 
 fig2: phase portrait of the zero dynamics, eq. (23).  fig3, fig4: Sigma1 responses
 for (kp, kd) = (16, 8) and (20, 8) without the LQR.  fig3_4_orbits: which
 zero-dynamics orbit Sigma1 settles on, against kp.  fig5: Sigma1 swing-up and LQR
 capture.  fig6: Sigma2 swing-up and LQR capture.  fig7: total energy during the
 Sigma2 swing-up.  energy: the energy-shaping swing-up.  compare: Sigma1, Sigma2 and energy shaping side by side (gain
-maps on the analytic JAX engine; their files go to sweeps/compare_*.npz).  Single
+maps on the analytic JAX engine; their files go beside the figure, compare_*.npz).  Single
 closed loops run on MuJoCo C (RK4, dt = 1 ms).
 """
 
@@ -18,12 +18,10 @@ import matplotlib
 import numpy as np
 
 from spong_mj import analytic
-from spong_mj.cli import Parser, run
 from spong_mj.controllers import ControllerConfig
-from spong_mj.model import AcrobotModel, load_model
-from spong_mj.errors import InputError
+from spong_mj.model import AcrobotModel
 from spong_mj.params import Lumped
-from spong_mj.plots import mark_switches, plt, save, stick_strip, wrap_2pi, wrap_pi
+from spong_mj.plots import Figure, colormap, edges, mark_switches, save, stick_strip, wrap_2pi, wrap_pi
 from spong_mj.rollout import Trajectory, simulate
 
 HANGING = np.array([-np.pi / 2, 0.0, 0.0, 0.0])
@@ -51,7 +49,8 @@ def fig2(model: AcrobotModel, out: Path) -> Path:
     dq2 = np.linspace(-7, 7, 300)
     Q, D = np.meshgrid(q2, dq2)
     flow = analytic.zero_dynamics(c, np.stack([Q, D], -1))
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = Figure(figsize=(8, 5))
+    ax = fig.subplots()
     speed = np.hypot(flow[..., 0], flow[..., 1] / 5)
     ax.streamplot(Q, D, flow[..., 0], flow[..., 1], color=speed, cmap="Blues", density=1.3, linewidth=0.8,
                   arrowsize=0.8)
@@ -82,7 +81,7 @@ def _response_figure(model: AcrobotModel, traj: Trajectory, number: int, out: Pa
     kp, kd = traj.meta["controller"]["kp"], traj.meta["controller"]["kd"]
     H = zero_dynamics_integral(c, traj.q2, traj.dq2) - separatrix_level(c)
     steady = "rotates (outside the homoclinic orbit)" if H[-1] > 0 else "oscillates about the centre (pi, 0)"
-    fig = plt.figure(figsize=(11, 6.5))
+    fig = Figure(figsize=(11, 6.5))
     grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1))
     ax1 = fig.add_subplot(grid[0, 0])
     ax1.plot(traj.t, traj.q1, color="#1f5fb4", label=r"$q_1$")
@@ -152,7 +151,8 @@ def fig3_4_orbits(model: AcrobotModel, out: Path) -> Path:
     kps = np.linspace(4, 40, 73)
     kds = (4.0, 8.0, 12.0)
     levels = orbit_levels(model, kps, kds)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
     for kd, row in zip(kds, levels):
         ax.plot(kps, row, label=f"$k_d$ = {kd:g}")
     ax.axhline(0, color="#c0392b", lw=1.2, label="homoclinic orbit: H = H_sep")
@@ -168,7 +168,7 @@ def fig3_4_orbits(model: AcrobotModel, out: Path) -> Path:
 
 
 def _swing_up_figure(model: AcrobotModel, traj: Trajectory, title: str, strip_range, out: Path, name: str) -> Path:
-    fig = plt.figure(figsize=(12, 8))
+    fig = Figure(figsize=(12, 8))
     grid = fig.add_gridspec(3, 1, height_ratios=(1, 0.8, 1.25), hspace=0.35)
     ax1 = fig.add_subplot(grid[0])
     ax1.plot(traj.t, wrap_pi(traj.q1), color="#1f5fb4", lw=1, label=r"$q_1$ (wrapped)")
@@ -213,7 +213,8 @@ def fig6_fig7(model: AcrobotModel, out: Path) -> list[Path]:
                           (max(0.0, tc - 6.0), min(traj.t[-1], tc + 1.5)), out, "fig6_sigma2_swing_up.png")
     c = model.params.lumped()
     e_top = float(analytic.upright_energy(c))
-    fig, ax = plt.subplots(figsize=(10, 4.5))
+    fig = Figure(figsize=(10, 4.5))
+    ax = fig.subplots()
     ax.plot(traj.t, traj.energy, color="#1f5fb4", lw=1, label="total energy E = T + V")
     turning = np.nonzero(np.diff(np.sign(traj.dq1)) != 0)[0]
     turning = turning[traj.mode[turning] == 0]
@@ -247,27 +248,27 @@ COMPARE_AXES = {  # the two main gains of each law, on grids of the same size
 
 def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: str = "analytic"):
     """Sigma1, Sigma2 and energy shaping on n x n grids of their two main gains, same horizon and x0."""
-    from spong_mj.sweep import config_from_mapping, run_map
+    from spong_mj.gainmap import gain_map
+    from spong_mj.results import map_parts
 
     maps = {}
     for law, axes in COMPARE_AXES.items():
-        values = {name: f"{lo:g}:{hi:g}:{n}" for name, (lo, hi) in axes.items()}
-        config = config_from_mapping({"controller": law, **values, "duration": duration, "engine": engine},
-                                     "compare")
+        values = {name: np.linspace(lo, hi, n) for name, (lo, hi) in axes.items()}
         maps_dir.mkdir(parents=True, exist_ok=True)
-        maps[law] = run_map(config, maps_dir / f"compare_{law}.npz", progress=False, log=lambda *_: None)
+        maps[law] = map_parts(gain_map(law, **values, duration=duration, engine=engine,
+                                       out=maps_dir / f"compare_{law}.npz", log=lambda *_: None))
     return maps
 
 
-def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path = Path("sweeps"), n: int = 24, duration: float = 60.0,
+def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path | None = None, n: int = 24, duration: float = 60.0,
                 engine: str = "analytic") -> Path:
-    """One PNG: capture maps (time to capture) and peak torque of the three swing-up laws side by side."""
-    from spong_mj.sweep import _edges
-
-    maps = compare_maps(maps_dir, n, duration, engine)
+    """One PNG: capture maps (time to capture) and peak torque of the three swing-up laws side by side;
+    the maps are written to maps_dir (default: beside the figure)."""
+    maps = compare_maps(maps_dir or out, n, duration, engine)
     names = {"pfl1": "$\\Sigma_1$ (non-collocated PFL)", "pfl2": "$\\Sigma_2$ (collocated PFL, atan)",
              "energy": "energy shaping"}
-    fig, axs = plt.subplots(2, 3, figsize=(15, 8.5))
+    fig = Figure(figsize=(15, 8.5))
+    axs = fig.subplots(2, 3)
     t_all = np.concatenate([np.where(a["captured"], a["t_capture"], np.nan).ravel() for _, a, _ in maps.values()])
     t_max = np.nanmax(t_all) if np.isfinite(t_all).any() else 1.0
     for col, (law, (coords, arrays, meta)) in enumerate(maps.items()):
@@ -276,11 +277,11 @@ def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path = Path("sweeps"),
         cap = arrays["captured"].reshape(len(y), len(x))
         t = np.where(cap, arrays["t_capture"].reshape(cap.shape), np.nan)
         torque = np.where(cap, arrays["peak_torque"].reshape(cap.shape), np.nan)
-        cmap_t = plt.get_cmap("viridis_r").with_extremes(bad="#d9d9d9")
-        cmap_u = plt.get_cmap("magma_r").with_extremes(bad="#d9d9d9")
-        im_t = axs[0, col].pcolormesh(_edges(x), _edges(y), np.ma.masked_invalid(t), cmap=cmap_t, vmin=0,
+        cmap_t = colormap("viridis_r").with_extremes(bad="#d9d9d9")
+        cmap_u = colormap("magma_r").with_extremes(bad="#d9d9d9")
+        im_t = axs[0, col].pcolormesh(edges(x), edges(y), np.ma.masked_invalid(t), cmap=cmap_t, vmin=0,
                                       vmax=t_max, shading="flat")
-        im_u = axs[1, col].pcolormesh(_edges(x), _edges(y), np.ma.masked_invalid(torque), cmap=cmap_u,
+        im_u = axs[1, col].pcolormesh(edges(x), edges(y), np.ma.masked_invalid(torque), cmap=cmap_u,
                                       norm=matplotlib.colors.LogNorm(vmin=10, vmax=1000), shading="flat")
         fixed = ", ".join(f"{k} = {meta['controller'][k]:g}" for k in ("kd", "k2") if k in meta["controller"]
                           and k not in COMPARE_AXES[law] and k in ControllerConfig.for_law(law).gain_names())
@@ -302,31 +303,8 @@ FIGURES: dict[str, Callable[[AcrobotModel, Path], object]] = {
 }
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = Parser(prog="python -m spong_mj.figures", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    parser.add_argument("--out", default="renders", metavar="DIR", help="output folder (default renders/)")
-    parser.add_argument("--only", metavar="NAMES", help=f"comma-separated subset of {', '.join(FIGURES)}")
-    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
-    args = parser.parse_args(argv)
-    names = list(FIGURES) if not args.only else [n.strip() for n in args.only.split(",")]
-    unknown = [n for n in names if n not in FIGURES]
-    if unknown:
-        raise InputError(f"unknown figure {unknown[0]!r}; allowed: {', '.join(FIGURES)}")
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create output folder {out}: {exc.strerror}") from None
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    model = load_model(args.model)
-    for name in names:
-        written = FIGURES[name](model, out)
-        for path in written if isinstance(written, list) else [written]:
-            print(f"wrote {path}")
-    return 0
-
-
 if __name__ == "__main__":
+    from spong_mj.cli import run
+    from spong_mj.cli.figures import main
+
     raise SystemExit(run("spong_mj.figures", main))

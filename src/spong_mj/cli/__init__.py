@@ -82,27 +82,6 @@ def positive_int(text: str) -> int:
     return value
 
 
-def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """A plain-text table, columns padded, numbers right-aligned."""
-    cells = [[str(h) for h in headers]] + [[_fmt(v) for v in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    numeric = [all(isinstance(row[i], (int, float)) for row in rows) for i in range(len(headers))]
-
-    def line(r):
-        return "  ".join(c.rjust(w) if num else c.ljust(w) for c, w, num in zip(r, widths, numeric)).rstrip()
-
-    rule = "  ".join("-" * w for w in widths)
-    return "\n".join([line(cells[0]), rule] + [line(r) for r in cells[1:]])
-
-
-def _fmt(v: object) -> str:
-    if isinstance(v, float):
-        if v == 0 or 1e-3 <= abs(v) < 1e5:
-            return f"{v:.6g}"
-        return f"{v:.3e}"
-    return str(v)
-
-
 # --- options shared by simulate, render and sweep -------------------------------------------
 
 DEFAULT_X0 = "-pi/2+0.1,0,0,0"  # paper coordinates: 0.1 rad from the hanging rest

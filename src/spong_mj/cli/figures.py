@@ -1,0 +1,54 @@
+"""`python -m spong_mj.figures`: the paper's Figs. 2-7 reproduced on the MuJoCo model, as PNGs.
+
+fig2: phase portrait of the zero dynamics, eq. (23).  fig3, fig4: Sigma1 responses
+for (kp, kd) = (16, 8) and (20, 8) without the LQR.  fig3_4_orbits: which
+zero-dynamics orbit Sigma1 settles on, against kp.  fig5: Sigma1 swing-up and LQR
+capture.  fig6: Sigma2 swing-up and LQR capture.  fig7: total energy during the
+Sigma2 swing-up.  energy: the energy-shaping swing-up.  compare: Sigma1, Sigma2 and
+energy shaping side by side (gain maps on the analytic JAX engine; their files,
+compare_*.npz, go beside the figure).  Single closed loops run on MuJoCo C (RK4, dt = 1 ms).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from spong_mj.cli import Parser, run
+from spong_mj.errors import InputError
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from spong_mj.figures import FIGURES
+
+    parser = Parser(prog="python -m spong_mj.figures", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    parser.add_argument("--out", default="renders", metavar="DIR", help="output folder (default renders/)")
+    parser.add_argument("--only", metavar="NAMES", help=f"comma-separated subset of {', '.join(FIGURES)}")
+    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    args = parser.parse_args(argv)
+    if args.only is not None and not args.only.strip(","):
+        raise InputError(f"--only {args.only!r} names no figure; allowed: {', '.join(FIGURES)}")
+    names = list(FIGURES) if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise InputError(f"unknown figure {unknown[0]!r}; allowed: {', '.join(FIGURES)}")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create output folder {out}: {exc.strerror}") from None
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from spong_mj.model import load_model
+
+    model = load_model(args.model)
+    for name in names:
+        written = FIGURES[name](model, out)
+        for path in written if isinstance(written, list) else [written]:
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.figures", main))

@@ -1,0 +1,71 @@
+"""`python -m spong_mj.simulate`: run one closed loop on the MuJoCo model and summarize it."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, controller_from_args,
+                          load_model_from_args, run)
+from spong_mj.cli.parsing import parse_state
+from spong_mj.metrics import SuccessRule
+from spong_mj.results import check_writable, save_trajectory
+from spong_mj.rollout import ENGINES, Trajectory, simulate
+
+
+def summary(traj: Trajectory) -> str:
+    """One paragraph: what ran, whether it was captured and when, peak torque, final error."""
+    m, v = traj.meta, traj.verdict
+    x0 = ", ".join(f"{a:.4g}" for a in m["x0"])
+    head = (f"{m['description']}. From x0 = ({x0}) for {m['duration']:g} s at dt = {m['dt']:g} s"
+            f" ({m['integrator']}, {m['engine']} engine, {m['dtype']}).")
+    switches = traj.switch_times()
+    if int(v.status) != 0:
+        bad = np.nonzero(~np.all(np.isfinite(traj.x), axis=1))[0]
+        when = f" at t = {traj.t[bad[0]]:.3f} s" if len(bad) else ""
+        body = f"DIVERGED{when} (non-finite state or rate beyond {m['success_rule']['max_rate']:g} rad/s)."
+    elif bool(v.captured) and m["controller"]["law"] == "lqr":
+        body = (f"Balanced: max(|q1 - pi/2|, |q2|) <= {m['success_rule']['tol']:g} rad over the last"
+                f" {m['success_rule']['window']:g} s.")
+    elif bool(v.captured):
+        body = (f"Captured: the LQR took over at t = {float(v.t_capture):.3f} s and held"
+                f" max(|q1 - pi/2|, |q2|) <= {m['success_rule']['tol']:g} rad over the last"
+                f" {m['success_rule']['window']:g} s.")
+    else:
+        entered = f"entered balance mode {int(v.n_captures)} time(s) but " if int(v.n_captures) else ""
+        body = f"Not captured: {entered}did not stay balanced to the end."
+    if len(switches) and not bool(v.captured):
+        body += f" Mode switches at t = {', '.join(f'{s:.3f}' for s in switches[:5])}{' ...' if len(switches) > 5 else ''} s."
+    tail = (f" Final angle error {float(v.final_error):.3g} rad; peak |tau| {float(v.peak_torque):.4g} N m;"
+            f" energy {traj.energy[0]:.4g} -> {traj.energy[-1]:.4g} J (upright {m['e_top']:.4g} J).")
+    return head + " " + body + tail
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="python -m spong_mj.simulate", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    add_controller_args(parser)
+    add_run_args(parser, duration=20.0)
+    add_model_args(parser)
+    parser.add_argument("--engine", choices=ENGINES, default="mujoco",
+                        help="mujoco: MuJoCo C, float64 (default); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
+    parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
+    args = parser.parse_args(argv)
+    config = controller_from_args(args)
+    x0 = parse_state(args.x0)
+    out = check_writable(args.out, (".npz",)) if args.out else None
+    model = load_model_from_args(args)
+    if args.engine != "mujoco":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule())
+    print(summary(traj))
+    if out:
+        save_trajectory(out, traj)
+        print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.simulate", main))

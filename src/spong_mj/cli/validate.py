@@ -1,0 +1,48 @@
+"""`python -m spong_mj.validate`: the MuJoCo model against the analytic eqs. (1)-(2) and the paper.
+
+Prints the parameters, the agreement of mass matrix and bias forces (MuJoCo C,
+MJX and the analytic model) over random states, a passive trajectory simulated
+by MuJoCo's RK4 and by an independent adaptive integration of eqs. (1)-(2), and
+the linearization and LQR gain beside the paper's printed eqs. (25)-(28).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Sequence
+
+from spong_mj.cli import Parser, positive_float, positive_int, run
+from spong_mj.cli.parsing import parse_assignment
+from spong_mj.params import PARAM_DOCS
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="python -m spong_mj.validate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
+                        help=f"override a parameter, repeatable; names: {', '.join(PARAM_DOCS)}")
+    parser.add_argument("--states", type=positive_int, default=1000, help="random states to compare (default 1000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
+    parser.add_argument("--duration", type=positive_float, default=10.0, help="passive trajectory length [s] (default 10)")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    args = parser.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    overrides = dict(parse_assignment(s) for s in args.overrides)
+    from spong_mj.model import load_model
+    from spong_mj.validate import format_report, report
+
+    model = load_model(args.model, overrides)
+    result = report(model, args.states, args.seed, args.duration)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(format_report(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.validate", main))
