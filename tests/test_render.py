@@ -1,4 +1,4 @@
-"""`python -m spong_mj.render`: tiny off-screen renders read back frame by frame, and refused input.
+"""`python -m spong_mj.render` and `spong_mj.video`: tiny off-screen renders read back frame by frame, and refused input.
 
 The renders run as subprocesses: MuJoCo picks its OpenGL platform when first imported,
 and this test process has imported it already (conftest) without MUJOCO_GL.
@@ -52,7 +52,7 @@ def pfl1_video(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def pfl1_trajectory(tmp_path_factory):
-    from spong_mj.simulate import main
+    from spong_mj.cli.simulate import main
 
     out = tmp_path_factory.mktemp("trajectory") / "pfl1.npz"
     assert main(["--controller", "pfl1", "--duration", str(DURATION), "--out", str(out)]) == 0
@@ -142,7 +142,7 @@ def test_from_sweep_replays_cells_side_by_side(tiny_map, tmp_path):
 
 
 def test_gl_backend_choice(monkeypatch):
-    from spong_mj import render as module
+    from spong_mj import video as module
 
     def loads(*ok):
         def load(name):
@@ -152,13 +152,54 @@ def test_gl_backend_choice(monkeypatch):
 
     monkeypatch.setattr(module.sys, "platform", "linux")
     env = {"MUJOCO_GL": "osmesa"}
-    assert module.select_gl_backend(env, loads()) == "osmesa"  # the user's choice stands
+    assert module.use_offscreen_gl(env, loads()) == "osmesa"  # the user's choice stands
     for ok, expected in ((("libEGL.so.1", "libOSMesa.so.8"), "egl"), (("libOSMesa.so.8",), "osmesa"), ((), None)):
         env = {}
-        assert module.select_gl_backend(env, loads(*ok)) == expected
+        assert module.use_offscreen_gl(env, loads(*ok)) == expected
         assert env.get("MUJOCO_GL") == expected
     for name in ("libEGL", "libOSMesa", "libegl1", "libosmesa6"):
         assert name in module.GL_HELP
+
+
+def test_library_render_returns_the_frames(pfl1_video, tmp_path):
+    """video.render(traj) with out=None: fps x duration frames (n, h, w, 3) uint8, the command's frames
+    of the same run; two runs side by side."""
+    script = f"""
+import sys
+import numpy as np
+from spong_mj import video
+video.use_offscreen_gl()
+from spong_mj.controllers import ControllerConfig
+from spong_mj.model import load_model
+from spong_mj.rollout import simulate
+traj = simulate(load_model(), ControllerConfig.for_law("pfl1"), [-np.pi / 2 + 0.1, 0, 0, 0], 0.5)
+frames = video.render(traj, width={W}, height={H}, fps={FPS})
+pair = video.render([traj, traj], width={W}, height={H}, fps={FPS}, start=0.2, duration=0.1)
+np.savez(sys.argv[1], frames=frames, pair=pair)
+"""
+    out = tmp_path / "frames.npz"
+    proc = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    frames, pair = np.load(out)["frames"], np.load(out)["pair"]
+    assert frames.shape == (FPS // 2, H, W, 3) and frames.dtype == np.uint8
+    assert min(f.std() for f in frames) > 20
+    assert np.abs(frames.astype(int) - read_frames(pfl1_video[0], W, H)[:len(frames)]).mean() < 3  # H.264's loss
+    assert pair.shape == (3, H, 2 * W, 3) and pair.dtype == np.uint8
+    assert np.array_equal(pair[0, :, :W - 1], frames[6, :, :W - 1])  # t = 0.2 s, left of the dividing line
+
+
+def test_importing_video_changes_no_environment():
+    """Not even MUJOCO_GL, where it is unset: use_offscreen_gl() does that, when called."""
+    script = """
+import os, sys
+before = dict(os.environ)
+import spong_mj.video
+print(dict(os.environ) == before, "mujoco" in sys.modules)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "False"]  # and MuJoCo not imported yet: use_offscreen_gl() can come first
 
 
 def test_unusable_mujoco_gl_is_refused_in_one_line(tmp_path):

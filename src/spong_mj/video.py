@@ -93,7 +93,7 @@ class Run:
         return float(self.t[1] - self.t[0])
 
     @classmethod
-    def of(cls, traj: Trajectory) -> "Run":
+    def of(cls, traj: Trajectory) -> Run:
         return cls(traj.t, traj.x, traj.tau, traj.mode, traj.energy, headline(traj.meta["description"]),
                    traj.meta["e_top"], traj.meta["params"])
 
