@@ -48,8 +48,14 @@ __all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str):
+    """The public names on first use; other attributes: the package's modules (spong_mj.gainmap, ...)."""
     if name not in _EXPORTS:
-        raise AttributeError(f"module 'spong_mj' has no attribute {name!r}")
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module 'spong_mj' has no attribute {name!r}") from None
     module, attr = _EXPORTS[name]
     value = getattr(importlib.import_module(module), attr)
     globals()[name] = value

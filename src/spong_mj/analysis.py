@@ -88,12 +88,14 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
                     engine="mujoco", rule=config.rule(), controller_params=nominal.params if varied else None)
 
 
-def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None] = lambda _: None) -> dict:
+def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None] = lambda _: None,
+           progress: Callable[[int, int], None] | None = None) -> dict:
     """Re-simulate n random cells of a map on MuJoCo C (float64) and compare verdicts.
 
     n is clamped to the number of cells.  A disagreement counts as 'on the boundary' when a grid
     neighbour of the cell (along the gain axes) has the other verdict.  config: the map's
-    SweepConfig (default: rebuilt from its metadata).
+    SweepConfig (default: rebuilt from its metadata).  progress(cells_done, n): called before the
+    first cell and after each.
     """
     from spong_mj.gainmap import config_from_meta
     from spong_mj.model import load_model
@@ -108,6 +110,8 @@ def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None]
     picks = rng.choice(captured.size, size=min(n, captured.size), replace=False)
     n_gain = len(gain_axis_names(ds))
     rows, agree, boundary = [], 0, 0
+    if progress:
+        progress(0, len(picks))
     for flat in picks:
         idx = np.unravel_index(flat, captured.shape)
         cell = {k: float(ds[k].values[i]) for k, i in zip(names, idx)}
@@ -121,6 +125,8 @@ def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None]
         if not same:
             log(f"  disagreement at {cell}: map {ours}, MuJoCo C {theirs} ({'next to' if on_edge else 'NOT next to'}"
                 " the success boundary)")
+        if progress:
+            progress(len(rows), len(picks))
     return {"n": len(picks), "agree": agree, "disagree_on_boundary": boundary,
             "disagree_off_boundary": len(picks) - agree - boundary, "cells": rows}
 

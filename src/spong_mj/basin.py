@@ -27,6 +27,19 @@ STATE_NAMES = ("q1", "q2", "dq1", "dq2")  # deviations from upright: q1 - pi/2, 
 UPRIGHT = np.array([math.pi / 2, 0.0, 0.0, 0.0])
 DEFAULT_BOX = {"q1": 0.3, "q2": 0.6, "dq1": 1.5, "dq2": 3.0}
 DEFAULT_SLICES = ("q1,q2", "q1,dq1", "q2,dq2")
+BYTES_PER_STATE = 200  # one sampled state: its deviation (and the copies made drawing it), verdict, saved copy
+
+
+def check_sample_counts(*, grid: int = 0, n_slices: int = 0, **counts: int) -> None:
+    """Refuse up front states that cannot fit in memory: the grid x grid points of n_slices slices,
+    and counts by option name (samples=..., level_samples=..., check=...); the message names the limit."""
+    from spong_mj.results import check_memory
+
+    check_memory(f"--grid {grid:,} ({n_slices} slice(s) of {grid:,} x {grid:,} states)", n_slices * grid**2,
+                 BYTES_PER_STATE, lambda m: f"at most --grid {math.isqrt(m // max(n_slices, 1))} here")
+    for name, n in counts.items():
+        flag = "--" + name.replace("_", "-")
+        check_memory(f"{flag} {n:,}", n, BYTES_PER_STATE, lambda m: f"at most {flag} {m:,} here")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -89,6 +102,7 @@ def compute_basin(model, *, box: dict, slices: Sequence[tuple[str, str]], grid: 
                   torque_limit: float, engine: str, dtype: str, rule: SuccessRule, chunk: int = 4096) -> BasinResult:
     from spong_mj.batch import BatchRunner, CellSpec
 
+    check_sample_counts(grid=grid, n_slices=len(slices), samples=samples, level_samples=level_samples)
     config = ControllerConfig.for_law("lqr", torque_limit=torque_limit)
     runner = BatchRunner(model, config, CellSpec(x0=True), duration=duration, engine=engine, dtype=dtype, rule=rule)
     _, _, nominal = compile_controller(config, model.params, model.torque_range)
@@ -133,6 +147,7 @@ def check_sublevel(model, result: BasinResult, n: int, *, duration: float, engin
     """Fraction captured of n fresh states drawn uniformly inside {x~'Sx~ < rho*} (an independent check)."""
     from spong_mj.batch import BatchRunner, CellSpec
 
+    check_sample_counts(check=n)
     rng = np.random.default_rng(seed)
     # uniform in the ellipsoid: |u| = r with r^4 uniform in the 4-ball, so e'Se = rho* r^2
     levels = result.rho_star * rng.uniform(size=n) ** 0.5

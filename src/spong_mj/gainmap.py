@@ -31,11 +31,13 @@ from spong_mj.laws import Law, builtin_numbers, describe_parameters, law_spec, r
 from spong_mj.metrics import COMPLETED, DIVERGED, SuccessRule
 from spong_mj.params import PARAM_DOCS, PLANT_AXES
 from spong_mj.results import MAP_ARRAYS
+from spong_mj.rollout import steps_for
 
 ENGINES = ("mjx", "analytic")
 DTYPES = ("float32", "float64")
 
 BYTES_PER_CELL = 30  # the verdict arrays of one cell (bool, 4 floats, 2 ints), float32/int32
+BYTES_PER_AXIS_VALUE = 200  # one value of an axis: a Python float, its copies in the JSON meta, a coordinate
 DEFAULT_X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)  # paper coordinates: 0.1 rad from the hanging rest
 _log = logging.getLogger("spong_mj")
 
@@ -128,6 +130,13 @@ class SweepConfig:
         for pick in (min, max):
             self.controller_config({n: pick(v) for n, v in self.gain_axes().items()})
         self.rule()
+        n_steps = steps_for(self.duration, self.dt)
+        if self.window > self.duration:
+            raise InputError(f"--window {self.window:g} s is longer than the run (--duration {self.duration:g} s):"
+                             " no cell could be captured")
+        if self.delay >= n_steps:
+            raise InputError(f"--delay {self.delay} steps ({self.delay * self.dt:g} s) must be shorter than the run"
+                             f" (--duration {self.duration:g} s = {n_steps} steps)")
 
     @property
     def law(self) -> Law:
@@ -310,19 +319,29 @@ def default_chunk(n_cells: int, platform: str, n_devices: int, kernel: str = "xl
     return max(1, min(n_cells, per_device * n_devices))
 
 
-def check_size(n_cells: int, available: int | None = None) -> None:
-    """Refuse up front a map whose result cannot fit in memory (the verdict arrays, assembled)."""
-    need = n_cells * BYTES_PER_CELL
-    if available is None:
-        try:
-            import os
+def map_size(config: SweepConfig) -> tuple[int, int]:
+    """(cells, axis values) of a map, counted without building its plant and seed axes."""
+    lengths = [len(v) for v in config.gain_axes().values()] + [n for _, _, n in config.vary] + [config.noise_samples]
+    return math.prod(lengths), sum(lengths)
 
-            available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-        except (AttributeError, ValueError, OSError):
-            return
-    if need > available // 2:
-        raise InputError(f"a map of {n_cells:,} cells needs {need / 2**30:.1f} GiB for its results alone;"
-                         f" this machine has {available / 2**30:.1f} GiB free: use fewer cells")
+
+def check_axis_length(name: str, n: int) -> None:
+    """Refuse up front an axis of n values that cannot fit in memory."""
+    from spong_mj.results import check_memory
+
+    check_memory(f"--{name} with {n:,} values", n, BYTES_PER_AXIS_VALUE, lambda m: f"use at most {m:,} values")
+
+
+def check_size(n_cells: int, n_values: int = 0, folder: str | Path | None = None, copies: int = 1) -> None:
+    """Refuse up front a map whose result cannot fit in memory (the verdict arrays, assembled, and
+    the axes) or, with a folder, on its disk (`copies` of the verdict arrays: chunks, the file)."""
+    from spong_mj.results import check_disk, check_memory
+
+    check_memory(f"the map's axes ({n_values:,} values)", n_values, BYTES_PER_AXIS_VALUE,
+                 lambda m: f"use at most {m:,} axis values")
+    check_memory(f"a map of {n_cells:,} cells", n_cells, BYTES_PER_CELL, lambda m: f"use at most {m:,} cells")
+    if folder is not None:
+        check_disk(f"a map of {n_cells:,} cells", copies * n_cells * BYTES_PER_CELL, folder)
 
 
 class _MemoryStore:
@@ -357,6 +376,7 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     captured, t_capture [s], final_error [rad], peak_torque [N m], peak_energy [J], n_captures,
     status (0 completed, 1 diverged), robust_fraction (plants or seeds vary); attrs = the metadata.
     JAX's x64 mode (float64) and matrix-product precision are set only while the map runs.
+    A map that cannot fit in memory, or on the disk of `out` / `checkpoint`, is refused up front.
     """
     config = controller if isinstance(controller, SweepConfig) else sweep_config(controller, **options)
     if isinstance(controller, SweepConfig) and options:
@@ -365,6 +385,8 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
         from spong_mj.results import check_writable
 
         out = check_writable(out, (".npz", ".nc"))
+    targets = [Path(p) for p in (out, checkpoint) if p is not None]
+    check_size(*map_size(config), folder=targets[0].parent if targets else None, copies=len(targets))
     import jax
 
     x64 = jax.enable_x64(True) if config.dtype == "float64" else contextlib.nullcontext()
@@ -380,7 +402,7 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
 
 
 def _run(config: SweepConfig, checkpoint, progress, log):
-    from spong_mj.model import load_model
+    from spong_mj.model import load_model, model_name
     from spong_mj.results import map_dataset, provenance
 
     t_start = time.perf_counter()
@@ -388,7 +410,6 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     plant_model = load_model(config.model, {**dict(config.set), **dict(config.plant_set)}) if config.plant_set else model
     axes = config.axes()
     n_cells = math.prod(len(v) for v in axes.values())
-    check_size(n_cells)
     gain_names = tuple(config.gain_axes())
     plant_names = tuple(config.plant_axes())
     cells = CellSpec(gains=gain_names, plant=plant_names, seed=config.obs_noise > 0)
@@ -454,7 +475,7 @@ def _run(config: SweepConfig, checkpoint, progress, log):
             f"x~'Sx~ < {Capture.parse(config.capture).level:g}", "x~'Sx~ < rho (an axis)"),
         "params": model.params.as_dict(),
         "plant_params": plant_model.params.as_dict(),
-        "model": plant_model.source, "model_sha256": plant_model.sha256,
+        "model": model_name(plant_model.source), "model_sha256": plant_model.sha256,
         "physics_sha256": plant_model.physics_sha256,
         "integrator": "RK4", "feedback": config.feedback, "engine": config.engine, "kernel": runner.kernel,
         "dtype": config.dtype,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import os
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -39,6 +40,18 @@ def default_model_path() -> Path:
     if packaged.is_file():
         return Path(str(packaged))
     return Path(__file__).resolve().parents[2] / "models" / "acrobot.xml"
+
+
+def model_name(source: str | Path) -> str:
+    """How a result file names its model, leaking no machine's layout: 'packaged default', or the
+    path relative to the working directory (absolute only where none exists, e.g. another drive)."""
+    path = Path(source).resolve()
+    if path == default_model_path().resolve():
+        return "packaged default"
+    try:
+        return os.path.relpath(path)
+    except ValueError:
+        return str(path)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -12,11 +12,12 @@ import contextlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -44,7 +45,9 @@ def atomic_path(path: Path) -> Iterator[Path]:
 
 
 def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
-    """Refuse an output path that cannot be written, before any work is done."""
+    """Refuse an output path that cannot be written, before any work is done: the folder is
+    created if missing and probed by creating and removing a file in it (permission bits do not
+    tell, e.g. for root in /proc or /sys)."""
     path = Path(path)
     if path.suffix not in suffixes:
         raise InputError(f"output {path} must end in {' or '.join(suffixes)}")
@@ -55,11 +58,54 @@ def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
         raise InputError(f"cannot create folder {parent} for {path}: {exc.strerror}") from None
     if path.is_dir():
         raise InputError(f"output {path} is a folder")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"output folder {parent} is not writable")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"output folder {parent} is not writable: {exc.strerror}") from None
     if path.exists() and not os.access(path, os.W_OK):
         raise InputError(f"output {path} exists and is not writable")
     return path
+
+
+def gib(n_bytes: float) -> str:
+    """A byte count in GiB (or MiB below 1 GiB), for messages."""
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+
+
+def free_memory() -> int | None:
+    """Bytes of memory available now (Linux: MemAvailable; else free pages), None where unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_memory(what: str, count: float, bytes_each: float, limit: Callable[[int], str]) -> None:
+    """Refuse up front `count` items of `bytes_each` bytes that need more than half the memory
+    available; limit(n) words the largest value allowed for n items (e.g. 'at most --grid 900')."""
+    available = free_memory()
+    if available is not None and count * bytes_each > available / 2:
+        raise InputError(f"{what} needs {gib(count * bytes_each)} of memory, this machine has {gib(available)}"
+                         f" available: {limit(int(available / 2 // bytes_each))}")
+
+
+def check_disk(what: str, need: float, folder: str | Path) -> None:
+    """Refuse up front files of `need` bytes that `folder` (or its nearest existing parent) cannot hold."""
+    folder = Path(folder).absolute()
+    while not folder.exists():
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise InputError(f"{what} needs {gib(need)} on disk, {folder} has {gib(free)} free")
 
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
@@ -71,7 +117,8 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Pat
     return path
 
 
-def _existing_file(path: str | Path) -> Path:
+def existing_file(path: str | Path) -> Path:
+    """The path of an existing file; a folder or a missing path is refused."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path} is a folder, not a file")
@@ -81,7 +128,7 @@ def _existing_file(path: str | Path) -> Path:
 
 
 def load_npz(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    path = _existing_file(path)
+    path = existing_file(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             if not hasattr(z, "files"):
@@ -106,8 +153,12 @@ def _json_default(obj):
 
 def save_trajectory(path: str | Path, traj) -> Path:
     """A `rollout.Trajectory` as .npz: arrays t, q1, q2, dq1, dq2, tau, mode, energy and meta."""
+    from spong_mj.model import model_name
+
     v = traj.verdict
     meta = dict(traj.meta)
+    if "model" in meta:
+        meta["model"] = model_name(meta["model"])
     meta["verdict"] = {k: (None if isinstance(val, float) and np.isnan(val) else val)
                        for k, val in ((k, np.asarray(x).item()) for k, x in v._asdict().items())}
     arrays = {"t": traj.t, "q1": traj.q1, "q2": traj.q2, "dq1": traj.dq1, "dq2": traj.dq2,
@@ -200,7 +251,7 @@ def save_map(path: str | Path, ds) -> Path:
 
 def open_map(path: str | Path):
     """A gain map written by save_map (.npz or .nc, old files included) as a Dataset."""
-    path = _existing_file(path)
+    path = existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr
 

@@ -14,10 +14,22 @@ import numpy as np
 from spong_mj import analytic
 from spong_mj.text import table
 from spong_mj.lqr import PAPER_A, PAPER_B, PAPER_K, linearize_analytic, linearize_mujoco, lqr_design
-from spong_mj.model import AcrobotModel, terms_at
+from spong_mj.model import AcrobotModel, model_name, terms_at
 from spong_mj.params import PAPER_TABLE1, PARAM_DOCS
 
 PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest
+BYTES_PER_STATE = 1000  # one random state: its MuJoCo terms (as Python objects and stacked), MJX's, the analytic
+BYTES_PER_SAMPLE = 200  # one sample of the passive trajectory: MuJoCo's and the reference's states, t, energy
+
+
+def check_sizes(n_states: int, duration: float, dt: float = 1e-3) -> None:
+    """Refuse up front a state count or passive duration whose arrays cannot fit in memory."""
+    from spong_mj.results import check_memory
+
+    check_memory(f"--states {n_states:,}", n_states, BYTES_PER_STATE, lambda m: f"at most --states {m:,} here")
+    n = round(duration / dt) + 1
+    check_memory(f"--duration {duration:g} s ({n:,} samples)", n, BYTES_PER_SAMPLE,
+                 lambda m: f"at most --duration {(m - 1) * dt:g} here")
 
 
 def random_states(n: int, seed: int) -> np.ndarray:
@@ -93,6 +105,7 @@ def passive_trajectories(model: AcrobotModel, x0: np.ndarray, duration: float, d
 
 def report(model: AcrobotModel, n_states: int, seed: int, duration: float) -> dict:
     """Everything `validate` prints, as a JSON-ready dict."""
+    check_sizes(n_states, duration)
     params = model.params
     agreement = dynamics_agreement(model, random_states(n_states, seed))
     dt = 1e-3
@@ -104,7 +117,7 @@ def report(model: AcrobotModel, n_states: int, seed: int, duration: float) -> di
     design = lqr_design(A, B)
     paper_design = lqr_design(PAPER_A, PAPER_B)
     return {
-        "model": model.source,
+        "model": model_name(model.source),
         "model_sha256": model.sha256,
         "params": params.as_dict(),
         "table1": PAPER_TABLE1.as_dict(),

@@ -73,13 +73,58 @@ nonnegative_float = _number("a finite number >= 0", lambda v: v >= 0)
 
 
 def positive_int(text: str) -> int:
+    """A whole number > 0, also written with an exponent (1e6)."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        try:
+            number = float(text)
+        except ValueError:
+            number = math.nan
+        if not (math.isfinite(number) and number == int(number)):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        value = int(number)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be a whole number > 0")
     return value
+
+
+def check_model_file(text: str) -> str:
+    """An MJCF path that names an existing file (a folder or a missing path is refused)."""
+    from spong_mj.results import existing_file
+
+    try:
+        existing_file(text)
+    except InputError as exc:
+        raise InputError(f"MJCF {exc}") from None
+    return text
+
+
+def model_file(text: str) -> str:
+    """check_model_file as an argparse type."""
+    try:
+        return check_model_file(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def progress_bar(desc: str, enabled: bool, unit: str = "cell"):
+    """A progress(done, total, steps_per_s=None) callback drawing a tqdm bar on stderr (made at its
+    first call), and the bar's closer."""
+    from tqdm import tqdm
+
+    state = {}
+
+    def progress(done: int, total: int, steps_per_s=None) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = tqdm(total=total, unit=unit, disable=not enabled, dynamic_ncols=True,
+                                      file=sys.stderr, desc=desc)
+        bar.update(done - bar.n)
+        if steps_per_s:
+            bar.set_postfix_str(f"{steps_per_s:.3g} steps/s")
+
+    return progress, lambda: state.get("bar") and state["bar"].close()
 
 
 # --- options shared by simulate, render and sweep -------------------------------------------
@@ -90,7 +135,7 @@ DEFAULT_X0 = "-pi/2+0.1,0,0,0"  # paper coordinates: 0.1 rad from the hanging re
 def add_model_args(parser: argparse.ArgumentParser) -> None:
     from spong_mj.params import PARAM_DOCS
 
-    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                         help=f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})")
 
@@ -184,6 +229,42 @@ def controller_from_args(args):
                 raise InputError(f"--gain {name}: {value!r} is not a number") from None
     return ControllerConfig(law, **values, capture=capture, switch=not args.no_switch,
                             torque_limit=args.torque_limit, feedback=args.feedback)
+
+
+BYTES_PER_SAMPLE = 150  # one sample of a trajectory (t, state, torque, mode, energy), with the engines' copies
+
+
+def check_run_memory(what: str, duration: float, dt: float) -> None:
+    """Refuse up front a run whose trajectory (duration / dt samples) cannot fit in memory."""
+    from spong_mj.results import check_memory
+
+    n = round(duration / dt) + 1
+    check_memory(f"{what} {duration:g} s ({n:,} samples at dt = {dt:g} s)", n, BYTES_PER_SAMPLE,
+                 lambda m: f"at most {(m - 1) * dt:g} s here")
+
+
+def announce_run(model, config, x0, duration: float, dt: float, engine: str = "mujoco") -> None:
+    """On stderr, before a run of more than a few seconds: what runs and about how long it takes.
+    The MuJoCo C loop reports no progress of its own: it is timed here on 500 steps (after a few
+    steps that pay the one-time set-up)."""
+    import time
+
+    from spong_mj.rollout import simulate
+
+    n = round(duration / dt)
+    if engine != "mujoco":
+        if n > 100_000:
+            sys.stderr.write(f"compiling the {engine} engine's loop, then {n:,} steps ...\n")
+        return
+    if n <= 5000:
+        return
+    simulate(model, config, x0, 10 * dt, dt)
+    t0 = time.perf_counter()
+    simulate(model, config, x0, 500 * dt, dt)
+    eta = n * (time.perf_counter() - t0) / 500
+    finish = time.strftime("%H:%M:%S", time.localtime(time.time() + eta))
+    sys.stderr.write(f"simulating {duration:g} s ({n:,} RK4 steps) on MuJoCo C: about {eta:.0f} s,"
+                     f" until {finish} ...\n")
 
 
 def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:

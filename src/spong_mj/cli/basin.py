@@ -47,8 +47,8 @@ def parse_slice(text: str) -> tuple[str, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.basin import (DEFAULT_BOX, DEFAULT_SLICES, check_sublevel, compute_basin, ellipsoid_volume,
-                                plot_rho_sweep, plot_slices, rho_sweep)
+    from spong_mj.basin import (DEFAULT_BOX, DEFAULT_SLICES, check_sample_counts, check_sublevel, compute_basin,
+                                ellipsoid_volume, plot_rho_sweep, plot_slices, rho_sweep)
     from spong_mj.controllers import Capture
     from spong_mj.metrics import SuccessRule
     from spong_mj.results import check_writable, save_npz
@@ -94,6 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rule = SuccessRule(window=args.window, tol=args.tol, hold_tol=args.hold_tol)
     if args.check < 0:
         raise InputError(f"--check must be >= 0, got {args.check}")
+    check_sample_counts(grid=args.grid, n_slices=len(slices), samples=args.samples, level_samples=args.level_samples,
+                        check=args.check)
     rhos = None
     if args.rho_sweep:
         rhos = parse_axis(args.rho_sweep, "rho-sweep")

@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from spong_mj.cli import Parser, run
+from spong_mj.cli import Parser, model_file, run
 from spong_mj.errors import InputError
 
 
@@ -24,7 +24,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = Parser(prog="python -m spong_mj.figures", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
     parser.add_argument("--out", default="renders", metavar="DIR", help="output folder (default renders/)")
     parser.add_argument("--only", metavar="NAMES", help=f"comma-separated subset of {', '.join(FIGURES)}")
-    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
     args = parser.parse_args(argv)
     if args.only is not None and not args.only.strip(","):
         raise InputError(f"--only {args.only!r} names no figure; allowed: {', '.join(FIGURES)}")

@@ -104,6 +104,9 @@ def parse_axis(value: Any, name: str) -> tuple[float, ...]:
         raise InputError(f"--{name} {value!r}: LO must not exceed HI ({lo:g} > {hi:g})")
     if n == 1 and lo != hi:
         raise InputError(f"--{name} {value!r}: N = 1 needs LO = HI (or give a single number)")
+    from spong_mj.gainmap import check_axis_length
+
+    check_axis_length(name, n)
     return tuple(float(v) for v in np.linspace(lo, hi, n))
 
 

@@ -21,8 +21,8 @@ from typing import Sequence
 import numpy as np
 from tqdm import tqdm
 
-from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, controller_from_args,
-                          load_model_from_args, nonnegative_float, positive_float, positive_int)
+from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, announce_run, check_run_memory,
+                          controller_from_args, load_model_from_args, nonnegative_float, positive_float, positive_int)
 from spong_mj.cli.parsing import parse_state
 from spong_mj.errors import InputError
 from spong_mj.video import GL_HELP, Run, check_outputs, check_view, frame_times, headline, render, use_offscreen_gl
@@ -62,8 +62,10 @@ def controller_runs(args, model, compare: dict | None, still: bool) -> list[Run]
     x0 = parse_state(args.x0)
     shown = 0.0 if still else args.duration or DEFAULT_DURATION
     duration = max(1, math.ceil((args.start + shown) / args.dt - 1e-9)) * args.dt
+    check_run_memory("--start + --duration:", duration, args.dt)
     runs = []
     for c in configs:
+        announce_run(model, c, x0, duration, args.dt)
         traj = simulate(model, c, x0, duration, args.dt, rule=SuccessRule())
         print(summary(traj))
         runs.append(Run.of(traj))

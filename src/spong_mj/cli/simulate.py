@@ -6,8 +6,8 @@ from typing import Sequence
 
 import numpy as np
 
-from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, controller_from_args,
-                          load_model_from_args, run)
+from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, announce_run,
+                          check_run_memory, controller_from_args, load_model_from_args, run)
 from spong_mj.cli.parsing import parse_state
 from spong_mj.metrics import SuccessRule
 from spong_mj.results import check_writable, save_trajectory
@@ -54,11 +54,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = controller_from_args(args)
     x0 = parse_state(args.x0)
     out = check_writable(args.out, (".npz",)) if args.out else None
+    check_run_memory("--duration", args.duration, args.dt)
     model = load_model_from_args(args)
     if args.engine != "mujoco":
         import jax
 
         jax.config.update("jax_enable_x64", True)
+    announce_run(model, config, x0, args.duration, args.dt, args.engine)
     traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule())
     print(summary(traj))
     if out:

@@ -15,13 +15,13 @@ import tomllib
 from pathlib import Path
 from typing import Any, Sequence
 
-from spong_mj.cli import CONTROLLER_HELP, Parser, add_law_args, law_values, nonnegative_float, positive_float, \
-    positive_int, run
+from spong_mj.cli import (CONTROLLER_HELP, Parser, add_law_args, check_model_file, law_values, model_file,
+                          nonnegative_float, positive_float, positive_int, progress_bar, run)
 from spong_mj.cli.parsing import parse_assignment, parse_axis, parse_state, parse_vary
 from spong_mj.errors import InputError
 
 # keys of a TOML file beyond the map's own (SweepConfig): what the command line does with the map
-RUN_KEYS = ("preset", "out", "verify", "no_progress")
+RUN_KEYS = ("preset", "out", "verify", "no_progress", "force")
 ACTIONS = ("show", "compare", "config")  # command-line only: they replace the sweep or name the file
 
 
@@ -49,6 +49,8 @@ def config_from_mapping(values: dict[str, Any], source: str):
         elif key in ("set", "plant_set"):
             items = [v] if isinstance(v, str) else list(v)
             kw[key] = tuple(parse_assignment(s) for s in items)
+        elif key == "model":
+            kw[key] = check_model_file(str(v))
         elif key == "vary":
             items = [v] if isinstance(v, str) else list(v)
             kw[key] = tuple(parse_vary(s) for s in items)
@@ -129,7 +131,7 @@ def build_parser() -> Parser:
     p.add_argument("--dtype", choices=("float32", "float64"), default=None, help="default float32")
     p.add_argument("--chunk", type=positive_int, default=None, help="cells per batch (default: 256 per CPU, 65536 per GPU)")
     p.add_argument("--unroll", type=positive_int, default=None, help="RK4 steps fused per scan iteration (default 1)")
-    p.add_argument("--model", metavar="PATH", default=None, help="MJCF (default models/acrobot.xml)")
+    p.add_argument("--model", type=model_file, metavar="PATH", default=None, help="MJCF (default models/acrobot.xml)")
     p.add_argument("--set", action="append", default=None, metavar="NAME=VALUE", help="model parameter (plant and controller)")
     p.add_argument("--plant-set", action="append", default=None, metavar="NAME=VALUE",
                    help="simulated plant's parameter only; the controller keeps the nominal model")
@@ -138,7 +140,10 @@ def build_parser() -> Parser:
     p.add_argument("--obs-noise", type=nonnegative_float, default=None, help="std of Gaussian noise on the measured state")
     p.add_argument("--delay", type=int, default=None, help="controller sees the state this many steps late")
     p.add_argument("--noise-samples", type=positive_int, default=None, help="noise realizations per gain cell")
-    p.add_argument("--out", metavar="FILE", default=None, help="result .npz (default) or .nc")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="result .npz (default) or .nc; if it holds this configuration's map, that map is reused")
+    p.add_argument("--force", action="store_true", default=None,
+                   help="overwrite --out even if it holds the map of another configuration")
     p.add_argument("--verify", type=int, default=None, metavar="N", help="re-simulate N random cells on MuJoCo C")
     p.add_argument("--no-progress", action="store_true", default=None, help="no progress bar")
     p.add_argument("--show", metavar="FILE", help="re-plot an existing map (and print its summary); no sweep")
@@ -146,28 +151,13 @@ def build_parser() -> Parser:
     return p
 
 
-def _progress_bar(desc: str, enabled: bool):
-    """A progress(done, total, steps_per_s) callback drawing a tqdm bar on stderr, and its closer."""
-    from tqdm import tqdm
-
-    state = {}
-
-    def progress(done: int, total: int, steps_per_s) -> None:
-        bar = state.get("bar")
-        if bar is None:
-            bar = state["bar"] = tqdm(total=total, unit="cell", disable=not enabled, dynamic_ncols=True,
-                                      file=sys.stderr, desc=desc)
-        bar.update(done - bar.n)
-        if steps_per_s:
-            bar.set_postfix_str(f"{steps_per_s:.3g} steps/s")
-
-    return progress, lambda: state.get("bar") and state["bar"].close()
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.gainmap import PRESETS, SWEEP_LAWS
 
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.show or args.compare:
+        check_alone(parser, args)
     if args.show:
         from spong_mj.analysis import summary
         from spong_mj.plots import plot_map
@@ -188,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if key in file_values:
             raise InputError(f"{args.config}: {key!r} is a command-line action, not a key of a config file")
     run_values = {k: file_values.pop(k) for k in RUN_KEYS if k in file_values}
-    skip = ("preset", "config", "out", "verify", "no_progress", "show", "compare", "gain")
+    skip = ("preset", "config", "out", "verify", "no_progress", "force", "show", "compare", "gain")
     cli = {k: v for k, v in vars(args).items() if v is not None and k not in skip}
     cli.update(law_values(args, axes=True))
     for key in RUN_KEYS:
@@ -200,6 +190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     verify_n = run_values.get("verify", 0)
     if isinstance(verify_n, bool) or not isinstance(verify_n, int) or verify_n < 0:
         raise InputError(f"--verify must be a whole number >= 0, got {verify_n!r}")
+    for key in ("no_progress", "force"):
+        if not isinstance(run_values.get(key, False), bool):
+            raise InputError(f"{args.config}: {key} must be true or false, got {run_values[key]!r}")
     controller = cli.get("controller") or file_values.get("controller") or "pfl1"
     # a preset applies unless a config file is given without one
     values: dict[str, Any] = {"controller": controller}
@@ -214,39 +207,88 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = config_from_mapping(values, args.config or "options")
     out_name = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}.npz"
     out = run_values.get("out") or Path("sweeps") / out_name
-    return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"), argv=argv)
+    return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"),
+                     force=bool(run_values.get("force")), argv=argv)
 
 
-def run_sweep(config, out, verify_n: int, *, progress: bool, argv) -> int:
-    """Compute (or resume) the map into `out`, verify cells, plot, print the summary."""
+def check_alone(parser, args) -> None:
+    """--show and --compare replace the sweep: refuse the options they would ignore."""
+    if args.show and args.compare:
+        raise InputError("--show and --compare: give one of them")
+    action = "--show" if args.show else "--compare"
+    ignored = [max(a.option_strings, key=len) for a in parser._actions
+               if a.dest not in ("help", "show", "compare") and getattr(args, a.dest) is not None]
+    if ignored:
+        raise InputError(f"{', '.join(ignored)}: not used with {action}, which reads the map(s) as they are")
+
+
+def existing_map(out: Path, config, force: bool):
+    """The map in `out` if the same configuration (and physics) made it; None if there is none or
+    `force` is given; refused if `out` holds anything else."""
+    from spong_mj.gainmap import config_from_meta
+    from spong_mj.model import load_model
+    from spong_mj.results import open_map
+
+    if force or not out.exists():
+        return None
+    try:
+        ds = open_map(out)
+        same = config_from_meta(ds.attrs).fingerprint() == config.fingerprint()
+    except (InputError, KeyError):  # not a map, or one whose law cannot be loaded here
+        ds, same = None, False
+    if same:
+        plant = load_model(config.model, {**dict(config.set), **dict(config.plant_set)})
+        same = ds.attrs.get("physics_sha256") == plant.physics_sha256
+    if not same:
+        what = "the map of another configuration or model" if ds is not None else "no readable gain map"
+        raise InputError(f"--out {out} exists and holds {what}: choose another --out, or give --force to overwrite it")
+    return ds
+
+
+def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) -> int:
+    """Compute (or resume, or reuse) the map into `out`, verify cells, plot, print the summary."""
+    from tqdm import tqdm
+
     from spong_mj.analysis import summary, verify
     from spong_mj.gainmap import gain_map
     from spong_mj.plots import plot_map
     from spong_mj.results import check_writable, save_map
 
     out = check_writable(out, (".npz", ".nc"))
-    bar, close = _progress_bar(f"{config.law.name} map", progress)
-    try:
-        ds = gain_map(config, checkpoint=Path(str(out) + ".partial"), out=out, progress=bar, log=print)
-    except KeyboardInterrupt:
+    ds = existing_map(out, config, force)
+    written = [out] if ds is None or verify_n else []
+    if ds is not None:
+        print(f"{out} holds the map of this configuration already: reused, no cells run (--force recomputes it)")
+    else:
+        if progress:
+            sys.stderr.write(f"setting up the {config.engine} engine and compiling a batch of cells"
+                             " (seconds to a minute, before the progress bar) ...\n")
+        bar, close = progress_bar(f"{config.law.name} map", progress)
+        try:
+            ds = gain_map(config, checkpoint=Path(str(out) + ".partial"), out=out, progress=bar, log=print)
+        except KeyboardInterrupt:
+            close()
+            command = shlex.join(["python", "-m", "spong_mj.sweep", *(sys.argv[1:] if argv is None else argv)])
+            sys.stderr.write(f"finished chunks are kept in {out}.partial; resume with: {command}\n")
+            raise
         close()
-        command = shlex.join(["python", "-m", "spong_mj.sweep", *(sys.argv[1:] if argv is None else argv)])
-        sys.stderr.write(f"finished chunks are kept in {out}.partial; resume with: {command}\n")
-        raise
-    close()
     if verify_n:
         n = min(verify_n, ds["captured"].size)
         clamp = f" (the map has {n} cells)" if n < verify_n else ""
         print(f"verifying {n} random cells on MuJoCo C (float64){clamp} ...")
-        report = verify(ds, n, config=config, log=print)
+        bar, close = progress_bar("verify on MuJoCo C", progress)
+        try:
+            report = verify(ds, n, config=config, log=lambda line: tqdm.write(line, file=sys.stdout), progress=bar)
+        finally:
+            close()
         ds.attrs["verify"] = report
         save_map(out, ds)
         print(f"verify: {report['agree']} of {report['n']} verdicts agree with MuJoCo C;"
               f" {report['disagree_on_boundary']} disagreement(s) next to the success boundary,"
               f" {report['disagree_off_boundary']} elsewhere")
-    png = plot_map(ds, out.with_suffix(".png"))
+    written.append(plot_map(ds, out.with_suffix(".png")))
     print(summary(ds))
-    print(f"wrote {out} and {png}")
+    print(f"wrote {' and '.join(map(str, written))}")
     return 0
 
 

@@ -12,14 +12,14 @@ import json
 import sys
 from typing import Sequence
 
-from spong_mj.cli import Parser, positive_float, positive_int, run
+from spong_mj.cli import Parser, model_file, positive_float, positive_int, run
 from spong_mj.cli.parsing import parse_assignment
 from spong_mj.params import PARAM_DOCS
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = Parser(prog="python -m spong_mj.validate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                         help=f"override a parameter, repeatable; names: {', '.join(PARAM_DOCS)}")
     parser.add_argument("--states", type=positive_int, default=1000, help="random states to compare (default 1000)")
@@ -27,6 +27,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=positive_float, default=10.0, help="passive trajectory length [s] (default 10)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
+    from spong_mj.validate import check_sizes
+
+    check_sizes(args.states, args.duration)
     import jax
 
     jax.config.update("jax_enable_x64", True)

@@ -1,0 +1,187 @@
+"""The public Python API: a user's own law through simulate, gain_map and the CLIs; maps in memory;
+no global state changed; the committed default map as the regression oracle."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import spong_mj as sm
+from spong_mj import analytic
+from spong_mj.controllers import compile_controller
+from spong_mj.laws import lyapunov_value
+
+TESTS = Path(__file__).parent
+ROOT = TESTS.parent
+sys.path.insert(0, str(TESTS))
+import userlaws  # noqa: E402
+
+USER_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+
+
+def reference_loop(law, gains, x0, n_steps, dt, params):
+    """A hand-built closed loop: RK4 of eqs. (1)-(2) in NumPy, the law's torque at every stage, the LQR
+    from the first sample inside x~'Sx~ < 30 on (latched)."""
+    config = sm.ControllerConfig(law, **gains)
+    _, g, nominal = compile_controller(config, params)
+    c = params.lumped()
+    balance = False
+
+    def tau_at(x):
+        if balance:
+            return sm.lqr_torque(x, nominal.K)
+        return law.torque(analytic.mass_matrix(c, x), analytic.bias(c, x), x, g.law, nominal)
+
+    def f(x):
+        M, b = analytic.mass_matrix(c, x), analytic.bias(c, x)
+        return np.concatenate([x[2:], analytic.accelerations(M, b, tau_at(x))])
+
+    x, xs = np.asarray(x0, float), []
+    for _ in range(n_steps + 1):
+        balance = balance or lyapunov_value(x, nominal.S) < 30.0
+        xs.append(x)
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.array(xs)
+
+
+def test_user_law_simulate_equals_a_hand_built_loop(params):
+    gains = {"k1": 2.0, "k2": 2.0, "u": 30.0}
+    ref = reference_loop(userlaws.BANG_BANG, gains, sm.simulation.DEFAULT_X0, 8000, 1e-3, params)
+    traj = sm.simulate(userlaws.BANG_BANG, **gains, duration=8.0, engine="analytic")
+    np.testing.assert_allclose(traj.x, ref, atol=1e-9)
+    assert traj.captured and 2.3 < float(traj.verdict.t_capture) < 2.4
+    c_traj = sm.simulate(userlaws.BANG_BANG, **gains, duration=8.0)  # MuJoCo C: the same loop, MuJoCo's terms
+    np.testing.assert_allclose(c_traj.x, ref, atol=1e-7)
+
+
+def test_user_law_gain_map_verdicts_equal_simulate():
+    k1, u = [1.0, 2.0], [10.0, 30.0]
+    ds = sm.gain_map(userlaws.BANG_BANG, k1=k1, u=u, duration=8.0, engine="analytic", dtype="float64")
+    assert list(ds.attrs["axes"]) == ["k1", "k2", "u"] and ds["captured"].shape == (2, 1, 2)
+    assert ds.attrs["config"]["controller"] == "bang_bang"
+    for i, a in enumerate(k1):
+        for j, b in enumerate(u):
+            traj = sm.simulate(userlaws.BANG_BANG, k1=a, u=b, duration=8.0, engine="analytic")
+            assert bool(ds["captured"][i, 0, j]) == traj.captured
+            assert float(ds["peak_torque"][i, 0, j]) == pytest.approx(float(traj.verdict.peak_torque), rel=1e-9)
+    assert 0 < int(ds["captured"].sum()) < 4, "the grid should straddle the success boundary"
+
+
+def test_user_law_through_the_command_lines(tmp_path):
+    out = tmp_path / "bb.npz"
+    proc = subprocess.run([sys.executable, "-m", "spong_mj.sweep", "--controller", "userlaws:BANG_BANG",
+                           "--gain", "u=10,30", "--k1", "2", "--duration", "8", "--engine",
+                           "analytic", "--no-progress", "--out", str(out)], capture_output=True, text=True, env=USER_ENV)
+    assert proc.returncode == 0, proc.stderr
+    ds = sm.open_map(out)
+    assert ds["u"].values.tolist() == [10.0, 30.0] and ds["captured"].values.ravel().tolist() == [False, True]
+    sim = subprocess.run([sys.executable, "-m", "spong_mj.simulate", "--controller", "userlaws:BANG_BANG",
+                          "--gain", "u=30", "--duration", "8"], capture_output=True, text=True, env=USER_ENV)
+    assert sim.returncode == 0, sim.stderr
+    assert "bang-bang energy pump (collocated PFL): k1 = 2, k2 = 2, u = 30" in sim.stdout and "Captured" in sim.stdout
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("nosuchmodule:LAW", "cannot import module 'nosuchmodule'"),
+    ("userlaws:MISSING", "module 'userlaws' has no attribute 'MISSING'"),
+    ("userlaws:NOT_A_LAW", "is a int, not a spong_mj.Law"),
+    ("userlaws:", "expected an import path MODULE:NAME"),
+    ("pid", "controller 'pid'"),
+])
+def test_bad_controller_paths_get_one_line(spec, message):
+    for command in ("simulate", "sweep"):
+        proc = subprocess.run([sys.executable, "-m", f"spong_mj.{command}", "--controller", spec, "--duration", "0.01"],
+                              capture_output=True, text=True, env=USER_ENV)
+        assert proc.returncode == 2 and message in proc.stderr, (command, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_law_definitions_are_checked():
+    with pytest.raises(sm.InputError, match="names a map axis of its own"):
+        sm.Law(name="x", torque=lambda *a: 0.0, gains=(sm.Gain("m2", 1.0),))
+    with pytest.raises(sm.InputError, match="given twice"):
+        sm.Law(name="x", torque=lambda *a: 0.0, gains=(sm.Gain("k", 1.0), sm.Gain("k", 2.0)))
+    with pytest.raises(sm.InputError, match="u must be > 0, got -1"):
+        sm.ControllerConfig(userlaws.BANG_BANG, u=-1.0)
+    with pytest.raises(sm.InputError, match=r"kp is not a gain of bang_bang \(its gains: k1, k2, u\)"):
+        sm.ControllerConfig(userlaws.BANG_BANG, kp=1.0)
+    with pytest.raises(sm.InputError, match="LO:HI:N is command-line syntax"):
+        sm.sweep_config("pfl1", kp="4:48:23")
+
+
+def test_import_and_gain_map_leave_global_state_alone(tmp_path):
+    """In a fresh process: jax.config flags, os.environ and the matplotlib backend are as before."""
+    script = """
+import json, os, sys
+import spong_mj as sm
+import jax, matplotlib
+flags0 = {k: getattr(jax.config, k) for k in ("jax_enable_x64", "jax_default_matmul_precision")}
+backend0 = matplotlib.rcParams["backend"]
+env1 = dict(os.environ)  # importing jax itself may set variables of its own: take them as the baseline
+ds = sm.gain_map("pfl1", kp=[20, 40], kd=[8], duration=0.5, window=0.1, engine="analytic", dtype="float64")
+png = sm.plot_map(ds, sys.argv[1])
+flags1 = {k: getattr(jax.config, k) for k in flags0}
+print(json.dumps({"flags": [flags0, flags1], "backend": [backend0, matplotlib.rcParams["backend"]],
+                  "env_run": sorted(set(env1.items()) ^ set(dict(os.environ).items())),
+                  "dtype": str(ds["t_capture"].dtype)}))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "JAX_ENABLE_X64")}
+    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path / "m.png")], capture_output=True, text=True,
+                          env=env)
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert r["flags"][0] == r["flags"][1] and r["flags"][0]["jax_enable_x64"] is False
+    assert r["backend"][0] == r["backend"][1]
+    assert r["env_run"] == [], r["env_run"]
+    assert r["dtype"] == "float64", "the float64 map ran in x64 mode, inside a context"
+    assert (tmp_path / "m.png").exists()
+
+
+def test_import_spong_mj_imports_nothing_heavy():
+    proc = subprocess.run([sys.executable, "-c", "import os, sys; e = dict(os.environ); import spong_mj;"
+                           " print(sorted(m for m in ('jax', 'mujoco', 'matplotlib') if m in sys.modules),"
+                           " e == dict(os.environ), sorted(spong_mj.__all__)[:3])"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("]")[0] == "[" and " True" in proc.stdout
+
+
+def test_map_dataset_round_trips_and_old_files_open(tmp_path):
+    ds = sm.gain_map("pfl1", kp=np.linspace(20, 44, 3), kd=[5.0, 11.0], duration=1.0, window=0.5, engine="analytic")
+    assert dict(ds.sizes) == {"kp": 3, "kd": 2} and ds.attrs["kind"] == "spong_mj gain map"
+    for suffix in (".npz", ".nc"):
+        path = sm.save_map(tmp_path / f"m{suffix}", ds)
+        back = sm.open_map(path)
+        for k in ds.data_vars:
+            np.testing.assert_array_equal(back[k].values, ds[k].values)
+        assert back.attrs["config"] == ds.attrs["config"]
+    old = sm.open_map(ROOT / "sweeps" / "large_pfl1_h100.npz")  # written before the law protocol
+    config = sm.gainmap.config_from_meta(old.attrs)
+    assert config.gain_axes()["kp"][-1] == 48.0 and config.law is sm.PFL1
+
+
+def test_the_committed_default_map_is_reproduced_on_a_subgrid():
+    """Regression oracle: every 4th kp and kd cell of the default map (MJX, float32), computed anew as `make map`
+    computes it (a fresh process, x64 off), gives the committed verdicts."""
+    script = """
+import sys, numpy as np, spong_mj as sm
+ref = sm.open_map(sys.argv[1])
+config = sm.gainmap.config_from_meta(ref.attrs)
+ds = sm.gain_map(config.law, kp=ref["kp"].values[::4], kd=ref["kd"].values[::4], duration=config.duration,
+                 engine=config.engine, dtype=config.dtype)
+for name in ("captured", "status", "t_capture", "peak_torque"):
+    np.testing.assert_array_equal(ds[name].values, ref[name].values[::4, ::4])
+print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    proc = subprocess.run([sys.executable, "-c", script, str(ROOT / "sweeps" / "reference" / "default_pfl1.npz")],
+                          capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "cells 48 captured" in proc.stdout
