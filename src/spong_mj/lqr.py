@@ -2,7 +2,7 @@
 
 State x = (q1 - pi/2, q2, dq1, dq2), input u = tau, x' = A x + B u.  A and B come
 (a) from the analytic model of eqs. (1)-(2) in closed form and (b) from MuJoCo by
-finite differences of its own RK4 step (mj_step), converted to continuous time.  The LQR is python-control's `lqr` with u = -K x.
+finite differences of its own RK4 step (mj_step), converted to continuous time.  The LQR (u = -K x) solves the Riccati equation with scipy.
 """
 
 from __future__ import annotations
@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import control
 import mujoco
 import numpy as np
 import scipy.linalg
@@ -108,13 +107,19 @@ class LQRDesign:
 
 
 def lqr_design(A: np.ndarray, B: np.ndarray, Q=None, R: float = 1.0) -> LQRDesign:
-    """python-control's continuous-time LQR; defaults Q = I, R = 1 as eq. (27)."""
+    """The continuous-time LQR (eq. 27; defaults Q = I, R = 1): S from the algebraic Riccati equation
+    (scipy's solve_continuous_are), K = R^-1 B' S, poles of A - B K.
+
+    The same computation as python-control's `lqr` (bit for bit, tests/test_lqr.py), without
+    importing python-control, which costs about a second of every command's start-up."""
     Q = np.eye(4) if Q is None else np.asarray(Q, dtype=float)
-    K, S, poles = control.lqr(A, B.reshape(4, 1), Q, np.array([[R]]))
-    return LQRDesign(
-        A=np.asarray(A), B=np.asarray(B), Q=Q, R=float(R),
-        K=np.asarray(K).reshape(4), S=np.asarray(S), poles=np.asarray(poles),
-    )
+    B = np.asarray(B, dtype=float).reshape(4, 1)
+    R_ = np.array([[float(R)]])
+    S = scipy.linalg.solve_continuous_are(A, B, Q, R_)
+    K = np.linalg.solve(R_, B.T @ S)
+    poles = np.linalg.eigvals(np.asarray(A) - B @ K)
+    return LQRDesign(A=np.asarray(A), B=B.reshape(4), Q=Q, R=float(R), K=K.reshape(4), S=np.asarray(S),
+                     poles=poles)
 
 
 def balance_design(params: AcrobotParams, Q=None, R: float = 1.0) -> LQRDesign:

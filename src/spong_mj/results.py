@@ -181,7 +181,7 @@ def provenance() -> dict:
     import jax
 
     versions = {}
-    for name in ("spong_mj", "mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "control"):
+    for name in ("spong_mj", "mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "scipy"):
         try:
             versions[name] = md.version(name)
         except md.PackageNotFoundError:
