@@ -10,12 +10,18 @@ an array over the cells of a block.  Indexing `x[..., i]`, slicing `x[..., 2:]`,
 arithmetic, `xp.stack(..., -1)`, `xp.concatenate(..., -1)` and elementwise
 functions act on the components, so the model, controller and metrics code runs
 on it unchanged, with no array of shape (..., 4) ever built.
+
+A fourth serves the MuJoCo C loop, where a NumPy ufunc on a 0-d array costs a
+microsecond: `scalar_program` runs a function once on traced numbers (`Sym`,
+with the namespace `TRACE`), recording each operation, and compiles what it
+recorded into one straight-line Python function of plain floats.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import re
 
 import jax
 import jax.numpy as jnp
@@ -73,6 +79,8 @@ class Vec(tuple):
 
     @property
     def dtype(self):
+        if isinstance(_first_leaf(self), Sym):
+            return np.dtype(np.float64)  # a scalar program computes in Python floats
         return jnp.result_type(*iter(self))
 
     def stacked(self) -> jax.Array:
@@ -133,17 +141,230 @@ VEC = _VecNamespace()
 
 
 def namespace(*arrays):
-    """The Vec namespace if any argument is a Vec (or holds one as a direct member, as a
-    Tally does), jax.numpy if any argument or pytree leaf is a JAX array, else numpy.
-    One cheap pass: this runs many times at every step of the MuJoCo C loop."""
+    """TRACE if any argument is a traced number or a Vec of them, the Vec namespace if any
+    argument is a Vec (or holds one as a direct member, as a Tally does), jax.numpy if any
+    argument or pytree leaf is a JAX array, else numpy."""
     found_jax = False
     for a in arrays:
-        if isinstance(a, Vec):
-            return VEC
+        if isinstance(a, (Vec, Sym)):
+            return _vec_namespace(a)
         if isinstance(a, jax.Array):
             found_jax = True
         elif isinstance(a, (tuple, list, dict)):
-            if any(isinstance(v, Vec) for v in (a.values() if isinstance(a, dict) else a)):
-                return VEC
+            for v in a.values() if isinstance(a, dict) else a:
+                if isinstance(v, (Vec, Sym)):
+                    return _vec_namespace(v)
             found_jax = found_jax or any(isinstance(leaf, jax.Array) for leaf in jax.tree_util.tree_leaves(a))
     return jnp if found_jax else np
+
+
+def _vec_namespace(v):
+    """TRACE for a traced number or a Vec of them, else VEC."""
+    return TRACE if isinstance(_first_leaf(v), Sym) else VEC
+
+
+def _first_leaf(v):
+    """The first component of a Vec (of Vecs), or v itself."""
+    while type(v) is Vec and v:
+        v = tuple.__getitem__(v, 0)
+    return v
+
+
+# --- scalar programs ------------------------------------------------------------------
+
+
+def _binary(template: str):
+    """An operator method recording `template` on (self, other)."""
+    return lambda self, other: self.program.emit(template, self, other)
+
+
+def _reflected(template: str):
+    """The reflected operator method: `template` on (other, self)."""
+    return lambda self, other: self.program.emit(template, other, self)
+
+
+def _unary(template: str):
+    """An operator method recording `template` on self."""
+    return lambda self: self.program.emit(template, self)
+
+
+class Sym:
+    """A traced number: each operation on it records a line `name = expression` of its program.
+
+    Truth values are Python bools in the program: & and | act on them as on
+    boolean arrays, and ~ records `not`.
+    """
+
+    __slots__ = ("program", "name")
+    __array_ufunc__ = None  # a NumPy scalar defers to the reflected operators
+
+    def __init__(self, program: "_Program", name: str):
+        self.program, self.name = program, name
+
+    def __bool__(self):
+        raise TypeError("a traced number has no truth value: write the branch with xp.where")
+
+    def astype(self, dtype):
+        return self.program.emit(f"{_CASTS[np.dtype(dtype).kind]}({{}})", self)
+
+    __add__, __radd__ = _binary("{} + {}"), _reflected("{} + {}")
+    __sub__, __rsub__ = _binary("{} - {}"), _reflected("{} - {}")
+    __mul__, __rmul__ = _binary("{} * {}"), _reflected("{} * {}")
+    __truediv__, __rtruediv__ = _binary("{} / {}"), _reflected("{} / {}")
+    __mod__, __rmod__ = _binary("{} % {}"), _reflected("{} % {}")
+    __and__, __rand__ = _binary("{} & {}"), _reflected("{} & {}")
+    __or__, __ror__ = _binary("{} | {}"), _reflected("{} | {}")
+    __lt__, __le__ = _binary("{} < {}"), _binary("{} <= {}")
+    __gt__, __ge__ = _binary("{} > {}"), _binary("{} >= {}")
+    __eq__, __ne__ = _binary("{} == {}"), _binary("{} != {}")
+    __neg__, __abs__, __invert__ = _unary("-{}"), _unary("abs({})"), _unary("not {}")
+
+
+_CASTS = {"b": "bool", "i": "int", "u": "int", "f": "float"}
+
+
+def _literal(value) -> str:
+    """A constant as program text (inf and nan are names of the program's globals)."""
+    if isinstance(value, Sym):
+        return value.name
+    if isinstance(value, (bool, np.bool_)):
+        return repr(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return repr(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    raise TypeError(f"a scalar program computes with numbers, got {type(value).__name__}")
+
+
+class _Program:
+    """The lines recorded by traced numbers, in order; an expression recorded twice gets one name."""
+
+    def __init__(self):
+        self.names: dict[str, str] = {}  # expression -> name
+        self.n_inputs = 0
+
+    def emit(self, template: str, *operands) -> Sym:
+        expression = template.format(*map(_literal, operands))
+        name = self.names.get(expression)
+        if name is None:
+            name = self.names[expression] = f"v{len(self.names)}"
+        return Sym(self, name)
+
+    def traced(self, example):
+        """example with each number replaced by a new input; a plain tuple or list becomes a Vec."""
+        if isinstance(example, (tuple, list)):
+            parts = [self.traced(e) for e in example]
+            return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
+        self.n_inputs += 1
+        return Sym(self, f"a{self.n_inputs - 1}")
+
+    def source(self, params, result) -> str:
+        """The function's text: unpack the parameters, compute the lines that the result needs, return it."""
+        needed, lines = set(re.findall(r"\b[av]\d+\b", _text(result))), []
+        for expression, name in reversed(self.names.items()):
+            if name in needed:
+                lines.append(f"    {name} = {expression}")
+                needed.update(re.findall(r"\b[av]\d+\b", expression))
+        head = [f"    {_text(p)} = p{i}" for i, p in enumerate(params)]
+        signature = ", ".join(f"p{i}" for i in range(len(params)))
+        return "\n".join([f"def program({signature}):", *head, *reversed(lines), f"    return {_text(result)}"])
+
+
+def _text(tree) -> str:
+    """A (nested) tuple of numbers as program text."""
+    if isinstance(tree, (tuple, list)):
+        return "(" + "".join(f"{_text(t)}, " for t in tree) + ")"
+    return _literal(tree)
+
+
+def _sign(a):
+    return float((a > 0) - (a < 0)) if a == a else a
+
+
+def _nan_outside_domain(f):
+    """f, with NaN where math raises (cos(inf)), as NumPy gives."""
+    def safe(a):
+        try:
+            return f(a)
+        except ValueError:
+            return math.nan
+    return safe
+
+
+_PROGRAM_GLOBALS = {
+    "inf": math.inf, "nan": math.nan, "cos": _nan_outside_domain(math.cos), "sin": _nan_outside_domain(math.sin),
+    "arctan": np.arctan, "isfinite": math.isfinite, "sign": _sign,  # np.arctan: the digits of the NumPy path
+}
+
+
+def scalar_program(fn, *example):
+    """fn traced once on numbers shaped like `example` and compiled to straight-line Python.
+
+    example: numbers, and tuples, lists or NamedTuples of them (a tuple or list is
+    traced as a Vec).  The result takes arguments of that structure (any sequences)
+    and returns what fn returns, each Vec, tuple or NamedTuple as a plain tuple.
+    Constants that fn closes over are folded into the program; common
+    subexpressions are computed once.
+    """
+    program = _Program()
+    params = [program.traced(e) for e in example]
+    source = program.source(params, fn(*params))
+    scope = dict(_PROGRAM_GLOBALS)
+    exec(compile(source, f"<scalar program {getattr(fn, '__qualname__', fn)}>", "exec"), scope)
+    scope["program"].source = source
+    return scope["program"]
+
+
+def _traced(template: str, eager, *operands):
+    """The recorded operation if any operand is traced, else eager(*operands)."""
+    for a in operands:
+        if isinstance(a, Sym):
+            return a.program.emit(template, *operands)
+    return eager(*operands)
+
+
+def _function(name: str):
+    """The program's function `name` of one number: recorded if traced, applied to a constant."""
+    return staticmethod(lambda a: _traced(f"{name}({{}})", _PROGRAM_GLOBALS[name], a))
+
+
+def _maximum(a, b):
+    return _traced("{0} if {0} >= {1} or {0} != {0} else {1}", np.maximum, a, b)
+
+
+def _minimum(a, b):
+    return _traced("{0} if {0} <= {1} or {0} != {0} else {1}", np.minimum, a, b)
+
+
+class _TraceNamespace:
+    """numpy's functions as the laws use them, on traced numbers (a Vec of them for a vector).
+
+    maximum, minimum and clip propagate NaN as NumPy does; where records a
+    conditional expression (componentwise on Vecs).  Unlike NumPy, x / 0 raises.
+    """
+
+    pi = math.pi
+    int32 = np.int32
+    abs = staticmethod(abs)
+    cos, sin, arctan, sign, isfinite = map(_function, ("cos", "sin", "arctan", "sign", "isfinite"))
+    maximum = staticmethod(_maximum)
+    minimum = staticmethod(_minimum)
+    stack = staticmethod(_VecNamespace.stack)
+    concatenate = staticmethod(_VecNamespace.concatenate)
+
+    @staticmethod
+    def clip(a, lo, hi):
+        return _minimum(_maximum(a, lo), hi)
+
+    @staticmethod
+    def where(condition, a, b):
+        if not isinstance(condition, Sym):
+            return a if condition else b
+        return _componentwise(lambda a_, b_: condition.program.emit("{1} if {0} else {2}", condition, a_, b_), a, b)
+
+    @staticmethod
+    def asarray(a, dtype=None):
+        return Vec(a) if isinstance(a, (tuple, list)) and not isinstance(a, Vec) else a
+
+
+TRACE = _TraceNamespace()
