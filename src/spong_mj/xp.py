@@ -236,38 +236,83 @@ def _literal(value) -> str:
     raise TypeError(f"a scalar program computes with numbers, got {type(value).__name__}")
 
 
+_NAME = re.compile(r"\bv\d+\b")
+
+
 class _Program:
-    """The lines recorded by traced numbers, in order; an expression recorded twice gets one name."""
+    """The lines recorded by traced numbers, in order, as (target, expression, kept).
+
+    An expression recorded twice gets one name; a call of an `external` function
+    is kept (for its side effects) and in place, and never shared.
+    """
 
     def __init__(self):
+        self.lines: list[tuple[str, str, bool]] = []
         self.names: dict[str, str] = {}  # expression -> name
-        self.n_inputs = 0
+        self.functions: dict[str, object] = {}  # the program's globals for its external calls
+        self.n_names = 0
+
+    def new(self) -> Sym:
+        self.n_names += 1
+        return Sym(self, f"v{self.n_names - 1}")
 
     def emit(self, template: str, *operands) -> Sym:
         expression = template.format(*map(_literal, operands))
         name = self.names.get(expression)
-        if name is None:
-            name = self.names[expression] = f"v{len(self.names)}"
-        return Sym(self, name)
+        if name is not None:
+            return Sym(self, name)
+        result = self.new()
+        self.names[expression] = result.name
+        self.lines.append((result.name, expression, False))
+        return result
+
+    def call(self, fn, args, result_example):
+        """fn(*args) as a kept line; its result traced like result_example."""
+        function = f"f{len(self.functions)}"
+        self.functions[function] = fn
+        result = self.traced(result_example)
+        self.lines.append((_text(result), f"{function}({', '.join(map(_text, args))})", True))
+        return result
 
     def traced(self, example):
-        """example with each number replaced by a new input; a plain tuple or list becomes a Vec."""
+        """example with each number replaced by a new name; a plain tuple or list becomes a Vec."""
         if isinstance(example, (tuple, list)):
             parts = [self.traced(e) for e in example]
             return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
-        self.n_inputs += 1
-        return Sym(self, f"a{self.n_inputs - 1}")
+        return self.new()
 
     def source(self, params, result) -> str:
-        """The function's text: unpack the parameters, compute the lines that the result needs, return it."""
-        needed, lines = set(re.findall(r"\b[av]\d+\b", _text(result))), []
-        for expression, name in reversed(self.names.items()):
-            if name in needed:
-                lines.append(f"    {name} = {expression}")
-                needed.update(re.findall(r"\b[av]\d+\b", expression))
+        """The function's text: unpack the parameters, run the lines the result needs and the calls, return it."""
+        needed, lines = set(_NAME.findall(_text(result))), []
+        for target, expression, kept in reversed(self.lines):
+            if kept or target in needed:
+                lines.append(f"    {target} = {expression}")
+                needed.update(_NAME.findall(expression))
         head = [f"    {_text(p)} = p{i}" for i, p in enumerate(params)]
         signature = ", ".join(f"p{i}" for i in range(len(params)))
         return "\n".join([f"def program({signature}):", *head, *reversed(lines), f"    return {_text(result)}"])
+
+
+def external(fn, result_example):
+    """fn as one operation of a scalar program: called at run time, in order, with the numbers
+    of its (traced) arguments; its result, numbers shaped like result_example, is traced on."""
+
+    def call(*args):
+        program = next((leaf.program for leaf in _leaves(args) if isinstance(leaf, Sym)), None)
+        if program is None:
+            raise TypeError(f"{getattr(fn, '__name__', fn)}: an external function is called from a traced function"
+                            " with traced arguments")
+        return program.call(fn, args, result_example)
+
+    return call
+
+
+def _leaves(tree):
+    if isinstance(tree, (tuple, list)):
+        for t in tree:
+            yield from _leaves(t)
+    else:
+        yield tree
 
 
 def _text(tree) -> str:
@@ -304,12 +349,12 @@ def scalar_program(fn, *example):
     traced as a Vec).  The result takes arguments of that structure (any sequences)
     and returns what fn returns, each Vec, tuple or NamedTuple as a plain tuple.
     Constants that fn closes over are folded into the program; common
-    subexpressions are computed once.
+    subexpressions are computed once; `external` functions are called in order.
     """
     program = _Program()
     params = [program.traced(e) for e in example]
     source = program.source(params, fn(*params))
-    scope = dict(_PROGRAM_GLOBALS)
+    scope = {**_PROGRAM_GLOBALS, **program.functions}
     exec(compile(source, f"<scalar program {getattr(fn, '__qualname__', fn)}>", "exec"), scope)
     scope["program"].source = source
     return scope["program"]
