@@ -195,10 +195,10 @@ class Sym:
     boolean arrays, and ~ records `not`.
     """
 
-    __slots__ = ("program", "name")
+    __slots__ = ("name", "program")
     __array_ufunc__ = None  # a NumPy scalar defers to the reflected operators
 
-    def __init__(self, program: "_Program", name: str):
+    def __init__(self, program: _Program, name: str):
         self.program, self.name = program, name
 
     def __bool__(self):
@@ -323,7 +323,7 @@ def _text(tree) -> str:
 
 
 def _sign(a):
-    return float((a > 0) - (a < 0)) if a == a else a
+    return a if math.isnan(a) else float((a > 0) - (a < 0))
 
 
 def _nan_outside_domain(f):
