@@ -5,7 +5,7 @@ about -y, a motor on the elbow only, no contacts) and reads the parameters back
 from the compiled model: those parameters, not a second copy, feed the analytic
 model and the LQR design.  `mass_and_bias` / `mjx_terms` return the 2x2 mass
 matrix and the bias h + phi (MuJoCo's qfrc_bias - qfrc_passive) in paper
-coordinates, for MuJoCo C and MJX.
+coordinates, for MuJoCo C (as Python floats) and MJX.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import operator
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -23,6 +24,7 @@ import numpy as np
 
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.params import AcrobotParams, InputError
+from spong_mj.xp import scalar_program
 
 JOINTS = ("shoulder", "elbow")
 BODIES = ("link1", "link2")
@@ -251,32 +253,54 @@ def apply_params(spec: mujoco.MjSpec, params: AcrobotParams) -> None:
 # --- dynamics terms from MuJoCo C ------------------------------------------------
 
 
-def mass_and_bias(mj: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-    """(M, h + phi) from an MjData whose position/velocity stages have run.
+# paper_to_mujoco on four numbers, compiled to plain floats (the MuJoCo C loop sets a state at every RK4 stage)
+_paper_to_mujoco = scalar_program(paper_to_mujoco, [0.0] * 4)
 
-    M is mj_fullM (mujoco >= 3.17 signature); the bias in the paper's sense is qfrc_bias - qfrc_passive
-    (MuJoCo solves M qacc + qfrc_bias = qfrc_passive + qfrc_actuator).  The
-    coordinate offset of `spong_mj.coords` leaves both unchanged.
-    """
-    M = np.zeros((mj.nv, mj.nv))
-    mujoco.mj_fullM(mj, data, M)
-    return M, data.qfrc_bias - data.qfrc_passive
+
+class BoundData:
+    """An MjData with its arrays bound once: states written in and the dynamics terms read
+    back as Python floats, cheaply enough for every RK4 stage of the MuJoCo C loop."""
+
+    def __init__(self, mj: mujoco.MjModel, data: mujoco.MjData):
+        self.mj, self.data = mj, data
+        self._qpos, self._qvel = data.qpos, data.qvel
+        self._qfrc_bias, self._qfrc_passive = data.qfrc_bias, data.qfrc_passive
+        self._M = np.empty((mj.nv, mj.nv))
+
+    def set_state(self, x) -> None:
+        """Write x = (q1, q2, dq1, dq2) (paper coordinates, 4 numbers) and run the
+        position and velocity stages (mass matrix, bias and passive forces)."""
+        (self._qpos[0], self._qpos[1]), (self._qvel[0], self._qvel[1]) = _paper_to_mujoco(x)
+        mujoco.mj_fwdPosition(self.mj, self.data)
+        mujoco.mj_fwdVelocity(self.mj, self.data)
+
+    def mass_and_bias(self) -> tuple[list, list]:
+        """(M, h + phi) once the position/velocity stages have run, as Python floats:
+        M a list of rows, h + phi a list (np.asarray gives the arrays).
+
+        M is mj_fullM (mujoco >= 3.17 signature); the bias in the paper's sense is qfrc_bias - qfrc_passive
+        (MuJoCo solves M qacc + qfrc_bias = qfrc_passive + qfrc_actuator).  The
+        coordinate offset of `spong_mj.coords` leaves both unchanged.
+        """
+        mujoco.mj_fullM(self.mj, self.data, self._M)
+        return self._M.tolist(), list(map(operator.sub, self._qfrc_bias.tolist(), self._qfrc_passive.tolist()))
+
+
+def mass_and_bias(mj: mujoco.MjModel, data: mujoco.MjData) -> tuple[list, list]:
+    """`BoundData.mass_and_bias` of an MjData whose position/velocity stages have run."""
+    return BoundData(mj, data).mass_and_bias()
 
 
 def set_state(mj: mujoco.MjModel, data: mujoco.MjData, x) -> None:
-    """Write x = (q1, q2, dq1, dq2) (paper coordinates) into data and run the
-    position and velocity stages (mass matrix, bias and passive forces)."""
-    qpos, qvel = paper_to_mujoco(np.asarray(x, dtype=float))
-    data.qpos[:] = qpos
-    data.qvel[:] = qvel
-    mujoco.mj_fwdPosition(mj, data)
-    mujoco.mj_fwdVelocity(mj, data)
+    """`BoundData.set_state` on data: write x (paper coordinates), run the position and velocity stages."""
+    BoundData(mj, data).set_state(x)
 
 
 def terms_at(model: AcrobotModel, data: mujoco.MjData, x) -> tuple[np.ndarray, np.ndarray]:
     """(M, h + phi) of MuJoCo C at state x (paper coordinates)."""
     set_state(model.mj, data, x)
-    return mass_and_bias(model.mj, data)
+    M, b = mass_and_bias(model.mj, data)
+    return np.asarray(M), np.asarray(b)
 
 
 # --- dynamics terms from MJX -----------------------------------------------------

@@ -41,15 +41,14 @@ from spong_mj.coords import mujoco_to_paper
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import (
     AcrobotModel,
+    BoundData,
     has_passive_forces,
     import_mjx,
-    mass_and_bias,
     mjx_terms,
     put_mjx,
-    set_state,
 )
 from spong_mj.params import AcrobotParams, InputError, Lumped
-from spong_mj.xp import VEC, Vec, as_vec, namespace
+from spong_mj.xp import TRACE, VEC, Vec, as_vec, external, namespace, scalar_program
 
 ENGINES = ("mujoco", "mjx", "analytic")
 
@@ -90,10 +89,6 @@ def plant_terms(engine: Engine, plant: Plant, x):
 def state_derivative(M, b, x, tau):
     xp = namespace(x, M, b)
     return xp.concatenate([x[..., 2:], analytic.accelerations(M, b, tau)], axis=-1)
-
-
-def rk4_combine(x, dt, k1, k2, k3, k4):
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 # RK4 stage j: evaluated at x + STAGE_OFFSET[j] dt k_(j-1), weighted STAGE_WEIGHT[j] / 6 in the step
@@ -348,61 +343,114 @@ def simulate_mujoco(
     model: AcrobotModel, law: Law, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
     rule: SuccessRule,
 ):
-    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict."""
+    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
+
+    Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
+    the metrics traced once, with this rollout's gains and nominal model folded in, and
+    evaluated on Python floats; its MuJoCo calls (the forward stages, M and the bias
+    read from mjData, mj_step) run as external functions, in order.  Continuous
+    feedback runs MuJoCo's forward stages at the RK4 stages of STAGE_OFFSET /
+    STAGE_WEIGHT; zoh runs mj_step.
+    """
     mj = model.mj
-    saved = (mj.opt.timestep, mj.opt.integrator)
-    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(mj)
+    bound = BoundData(mj, data)
+    qpos, qvel, ctrl, qacc = data.qpos, data.qvel, data.ctrl, data.qacc
     c = model.params.lumped()
-    xs = np.empty((n_steps + 1, 4))
-    taus = np.empty(n_steps + 1)
-    modes = np.empty(n_steps + 1, dtype=np.int32)
-    energies = np.empty(n_steps + 1)
-    mode = np.int32(controllers.initial_mode(law))
-    tally = metrics.start(np.asarray(x0, dtype=float), mode)
     gear = model.torque_per_ctrl
 
-    def accel(xs_, tau_):
-        """MuJoCo's forward dynamics at state xs_ (stages already run) with elbow torque tau_."""
-        data.ctrl[0] = tau_ / gear
-        mujoco.mj_fwdActuation(mj, data)
-        mujoco.mj_fwdAcceleration(mj, data)
-        mujoco.mj_fwdConstraint(mj, data)
-        return np.concatenate([xs_[2:], data.qacc])
+    def mujoco_terms(x):
+        """(M, h + phi) at x: x written into data, its position and velocity stages run."""
+        bound.set_state(x)
+        return bound.mass_and_bias()
 
-    def stage(xs_, mode_, tau_):
-        set_state(mj, data, xs_)
-        if law.feedback == "continuous":
-            M_, b_ = mass_and_bias(mj, data)
-            tau_ = float(controllers.torque(M_, b_, xs_, mode_, law, gains, nominal))
-        return accel(xs_, tau_)
+    def mujoco_accelerations(tau):
+        """qacc by MuJoCo's acceleration stages at the state in data, under elbow torque tau."""
+        ctrl[0] = tau / gear
+        mujoco.mj_forwardSkip(mj, data, ACCELERATION_STAGES, True)
+        return qacc.tolist()
 
+    def mujoco_step(tau):
+        """(qpos, qvel) after one mj_step (MuJoCo's RK4) from the state in data with tau held."""
+        ctrl[0] = tau / gear
+        mujoco.mj_step(mj, data)
+        return qpos.tolist(), qvel.tolist()
+
+    terms = external(mujoco_terms, ([[0.0] * 2] * 2, [0.0] * 2))
+    accelerations = external(mujoco_accelerations, [0.0] * 2)
+    step_mujoco = external(mujoco_step, ([0.0] * 2, [0.0] * 2))
+
+    def sample(x, mode, k, tally):
+        """Sample k at x: the mode, the torque applied from it, the energy, the new tally."""
+        M, b = terms(x)
+        mode = controllers.next_mode(mode, x, law, gains, nominal)
+        tau = controllers.torque(M, b, x, mode, law, gains, nominal)
+        energy = analytic.total_energy(c, x)
+        return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule)
+
+    def derivative(x, tau):
+        """x' at x (its stages run in data) under elbow torque tau."""
+        return TRACE.concatenate([x[..., 2:], accelerations(tau)], -1)
+
+    def continuous_step(x, mode, tau):
+        """One RK4 step from x, the torque re-evaluated at each stage; tau: that at x."""
+        k = derivative(x, tau)
+        total = STAGE_WEIGHT[0] * k
+        for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
+            xs = x + offset * dt * k
+            M, b = terms(xs)
+            k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal))
+            total = total + weight * k
+        return x + (dt / 6.0) * total
+
+    def zoh_step(x, mode, tau):
+        """One mj_step from x with tau held."""
+        return mujoco_to_paper(*step_mujoco(tau))
+
+    step = continuous_step if law.feedback == "continuous" else zoh_step
+
+    def step_and_sample(x, mode, tau, k, tally):
+        """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k."""
+        x = step(x, mode, tau)
+        return (x, *sample(x, mode, k, tally))
+
+    x = np.asarray(x0, dtype=float).tolist()
+    mode = controllers.initial_mode(law)
+    start = metrics.start(np.asarray(x), np.int32(mode))
+    tally = as_numbers(start)
+    first_sample = scalar_program(lambda x, mode, tally: sample(x, mode, 0, tally), x, mode, tally)
+    advance = scalar_program(step_and_sample, x, mode, 0.0, 1, tally)
+    saved = (mj.opt.timestep, mj.opt.integrator)
+    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     try:
-        x = np.asarray(x0, dtype=float)
-        for k in range(n_steps + 1):
-            set_state(mj, data, x)
-            M, b = mass_and_bias(mj, data)
-            mode = np.int32(controllers.next_mode(mode, x, law, gains, nominal))
-            tau = float(controllers.torque(M, b, x, mode, law, gains, nominal))
-            energy = float(analytic.total_energy(c, x))
-            xs[k], taus[k], modes[k], energies[k] = x, tau, mode, energy
-            tally = metrics.observe(tally, np.int32(k), x, mode, tau, energy, rule)
-            if k == n_steps:
+        mode, tau, energy, tally = first_sample(x, mode, tally)
+        samples = [(x, tau, mode, energy)]
+        for k in range(1, n_steps + 1):
+            if tally[DIVERGED]:
                 break
-            if bool(tally.diverged):
-                xs[k + 1:], taus[k + 1:], modes[k + 1:], energies[k + 1:] = np.nan, np.nan, mode, np.nan
-                break
-            if law.feedback == "zoh":
-                data.ctrl[0] = tau / gear
-                mujoco.mj_step(mj, data)
-                x = mujoco_to_paper(data.qpos.copy(), data.qvel.copy())
-            else:
-                k1 = accel(x, tau)
-                k2 = stage(x + 0.5 * dt * k1, mode, tau)
-                k3 = stage(x + 0.5 * dt * k2, mode, tau)
-                k4 = stage(x + dt * k3, mode, tau)
-                x = rk4_combine(x, dt, k1, k2, k3, k4)
+            x, mode, tau, energy, tally = advance(x, mode, tau, k, tally)
+            samples.append((x, tau, mode, energy))
     finally:
         mj.opt.timestep, mj.opt.integrator = saved
+    tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
     verdict = metrics.finish(tally, n_steps, dt, rule)
-    return xs, taus, modes, energies, Verdict(*(np.asarray(v) for v in verdict))
+    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)))
+
+
+ACCELERATION_STAGES = mujoco.mjtStage.mjSTAGE_VEL  # mj_forwardSkip from here: actuation, acceleration, constraint
+DIVERGED = metrics.Tally._fields.index("diverged")
+
+
+def as_numbers(tree):
+    """Every leaf of a pytree as Python numbers (an array as nested lists)."""
+    return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
+
+
+def sampled_arrays(samples, n: int):
+    """x (n, 4), tau, mode, energy (n,) from a loop's (x, tau, mode, energy) samples;
+    those missing after a divergence are NaN, in the last mode."""
+    x, tau, mode, energy = (np.asarray(a) for a in zip(*samples))
+    missing = n - len(samples)
+    return (np.concatenate([x, np.full((missing, 4), np.nan)]), np.concatenate([tau, np.full(missing, np.nan)]),
+            np.concatenate([mode, np.full(missing, mode[-1])]).astype(np.int32),
+            np.concatenate([energy, np.full(missing, np.nan)]))
