@@ -1,0 +1,225 @@
+"""The MuJoCo C closed loop (a scalar program per step) against a plain NumPy reference loop,
+and the scalar programs of `spong_mj.xp` against NumPy."""
+
+import math
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from spong_mj import analytic, controllers, metrics
+from spong_mj.controllers import Capture, ControllerConfig, compile_controller
+from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
+from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
+from spong_mj.model import mass_and_bias, set_state
+from spong_mj.rollout import simulate, steps_for
+from spong_mj.xp import TRACE, VEC, Vec, as_vec, external, namespace, scalar_program
+
+X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
+
+
+def reference_loop(model, config, duration, dt=1e-3, rule=SuccessRule()):
+    """The closed loop written out plainly: NumPy arrays, the laws on the NumPy namespace,
+    MuJoCo's own calls, the classic RK4 tableau; stops after a diverged sample."""
+    law, gains, nominal = compile_controller(config, model.params, model.torque_range)
+    mj, c, gear = model.mj, model.params.lumped(), model.torque_per_ctrl
+    data = mujoco.MjData(mj)
+
+    def terms(x):
+        data.qpos[:], data.qvel[:] = paper_to_mujoco(x)
+        mujoco.mj_fwdPosition(mj, data)
+        mujoco.mj_fwdVelocity(mj, data)
+        M = np.zeros((2, 2))
+        mujoco.mj_fullM(mj, data, M)
+        return M, data.qfrc_bias - data.qfrc_passive
+
+    def torque(x, mode):
+        return float(controllers.torque(*terms(x), x, mode, law, gains, nominal))
+
+    def derivative(x, tau):
+        data.ctrl[0] = tau / gear
+        mujoco.mj_fwdActuation(mj, data)
+        mujoco.mj_fwdAcceleration(mj, data)
+        mujoco.mj_fwdConstraint(mj, data)
+        return np.concatenate([x[2:], data.qacc])
+
+    n = steps_for(duration, dt)
+    x, mode = X0.copy(), np.int32(controllers.initial_mode(law))
+    tally, samples = metrics.start(x, mode), []
+    saved = mj.opt.timestep, mj.opt.integrator
+    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
+    try:
+        for k in range(n + 1):
+            mode = np.int32(controllers.next_mode(mode, x, law, gains, nominal))
+            tau = torque(x, mode)
+            energy = float(analytic.total_energy(c, x))
+            samples.append((x, tau, mode, energy))
+            tally = metrics.observe(tally, np.int32(k), x, mode, tau, energy, rule)
+            if k == n or tally.diverged:
+                break
+            if law.feedback == "zoh":
+                data.ctrl[0] = tau / gear
+                mujoco.mj_step(mj, data)
+                x = mujoco_to_paper(data.qpos.copy(), data.qvel.copy())
+            else:  # data holds x's stages from torque(x, mode)
+                k1 = derivative(x, tau)
+                x2 = x + 0.5 * dt * k1
+                k2 = derivative(x2, torque(x2, mode))
+                x3 = x + 0.5 * dt * k2
+                k3 = derivative(x3, torque(x3, mode))
+                x4 = x + dt * k3
+                k4 = derivative(x4, torque(x4, mode))
+                x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    finally:
+        mj.opt.timestep, mj.opt.integrator = saved
+    x, tau, mode, energy = (np.asarray(a) for a in zip(*samples))
+    return x, tau, mode, energy, metrics.finish(tally, n, dt, rule)
+
+
+def assert_same_run(traj, ref, atol=1e-12):
+    x, tau, mode, energy, verdict = ref
+    n = len(x)
+    np.testing.assert_allclose(traj.x[:n], x, rtol=0, atol=atol)
+    np.testing.assert_allclose(traj.tau[:n], tau, rtol=0, atol=atol * max(1.0, np.abs(tau).max()))
+    np.testing.assert_allclose(traj.energy[:n], energy, rtol=0, atol=atol * max(1.0, np.abs(energy).max()))
+    np.testing.assert_array_equal(traj.mode[:n], mode)
+    for name in Verdict._fields:
+        got, want = np.asarray(getattr(traj.verdict, name)), np.asarray(getattr(verdict, name))
+        assert got.dtype == want.dtype, name
+        np.testing.assert_array_equal(got, want, err_msg=name)
+
+
+@pytest.mark.parametrize("law, feedback", [("pfl1", "continuous"), ("pfl1", "zoh"), ("pfl2", "continuous"),
+                                           ("energy", "continuous")])
+def test_mujoco_c_loop_equals_the_numpy_reference_loop_over_20_s(model, law, feedback):
+    config = ControllerConfig.for_law(law, feedback=feedback)
+    traj = simulate(model, config, X0, 20.0)
+    assert traj.x.shape == (20001, 4) and traj.mode.dtype == np.int32
+    assert_same_run(traj, reference_loop(model, config, 20.0))
+
+
+def test_a_diverged_rollout_stops_and_is_padded_as_before(model):
+    """max_rate 2 rad/s: the swing-up 'diverges' within the first second; samples after it are NaN."""
+    rule = SuccessRule(max_rate=2.0)
+    config = ControllerConfig.for_law("pfl1")
+    traj = simulate(model, config, X0, 2.0, rule=rule)
+    ref = reference_loop(model, config, 2.0, rule=rule)
+    n = len(ref[0])
+    assert int(traj.verdict.status) == DIVERGED and n < 1000
+    assert_same_run(traj, ref)
+    assert np.all(np.isnan(traj.x[n:])) and np.all(np.isnan(traj.tau[n:])) and np.all(np.isnan(traj.energy[n:]))
+    assert np.all(traj.mode[n:] == traj.mode[n - 1])
+
+
+# --- scalar programs -------------------------------------------------------------------
+
+SPECIAL = [0.0, -0.0, 1.5, -2.25, 1e300, -1e-300, math.inf, -math.inf, math.nan]
+
+
+def same_number(a, b) -> bool:
+    """Equal as floats, the sign of zero and NaN included."""
+    a, b = float(a), float(b)
+    return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b))
+
+
+@pytest.mark.parametrize("name", ["abs", "cos", "sin", "arctan", "sign", "isfinite"])
+def test_program_functions_of_one_number_equal_numpy(name):
+    program = scalar_program(lambda a: getattr(TRACE, name)(a), 0.0)
+    with np.errstate(invalid="ignore"):
+        for a in SPECIAL:
+            assert same_number(program(a), getattr(np, name)(a)), (name, a)
+
+
+@pytest.mark.parametrize("name", ["maximum", "minimum"])
+def test_program_maximum_and_minimum_propagate_nan_as_numpy(name):
+    program = scalar_program(lambda a, b: getattr(TRACE, name)(a, b), 0.0, 0.0)
+    for a in SPECIAL:
+        for b in SPECIAL:
+            want = getattr(np, name)(a, b)
+            assert same_number(program(a, b), want) or (a == b == 0.0), (name, a, b)  # max(0, -0) may be either
+
+
+def test_program_arithmetic_comparisons_logic_and_where_equal_numpy():
+    def f(a, b):
+        xp = namespace(a, b)
+        return (a + b, a - b, a * b, a / b, a % b, -a, 2.0 - a, 3.0 / b, a < b, a >= b, a == b,
+                ~(a < b) & (b > 0) | (a == 0), xp.where(a < b, a, b), xp.clip(a, -1.0, 1.0),
+                (a < b).astype(np.int32) + 1)
+
+    program = scalar_program(f, 0.0, 0.0)
+    for a, b in [(0.5, 2.0), (-3.0, 1.5), (2.0, -0.75), (0.0, 4.0)]:
+        want = f(np.float64(a), np.float64(b))
+        for got, ref in zip(program(a, b), want):
+            assert same_number(got, ref), (a, b)
+
+
+def test_program_folds_constants_shares_subexpressions_and_keeps_structure():
+    def f(x, pair):
+        e = x[..., 0] * 2.0 + (3.0 * 4.0)
+        return Vec([e, x[..., 0] * 2.0]), (pair[..., 1], 7)
+
+    program = scalar_program(f, [0.0, 0.0], (0.0, 0.0))
+    assert program.source.count("* 2.0") == 1 and "12.0" in program.source
+    assert program([1.5, 9.0], (4.0, 5.0)) == ((15.0, 3.0), (5.0, 7))
+
+
+def test_external_calls_run_in_order_with_numbers_and_are_never_shared():
+    log = []
+
+    def double(a):
+        log.append(a)
+        return [2.0 * a]
+
+    twice = external(double, [0.0])
+    program = scalar_program(lambda a: twice(a)[..., 0] + twice(a + 1.0)[..., 0] + twice(a)[..., 0], 0.0)
+    assert program(1.5) == 3.0 + 5.0 + 3.0 and log == [1.5, 2.5, 1.5]
+    with pytest.raises(TypeError, match="traced arguments"):
+        twice(1.0)
+
+
+def test_traced_number_refuses_a_python_branch():
+    with pytest.raises(TypeError, match="truth value"):
+        scalar_program(lambda a: a if a > 0 else -a, 0.0)
+
+
+def test_namespace_picks_trace_for_traced_numbers_and_is_unchanged_otherwise():
+    seen = []
+
+    def f(x):
+        seen.extend([namespace(x), namespace(x[..., 0], 1.0), namespace((1.0, x[..., 1])), x.dtype])
+        return x[..., 0]
+
+    scalar_program(f, [0.0, 0.0])
+    assert seen == [TRACE, TRACE, TRACE, np.float64]
+    assert namespace(1.0) is np and namespace(np.zeros(4)) is np and namespace(jnp.zeros(4)) is jnp
+    assert namespace(as_vec(jnp.zeros(4))) is VEC
+
+
+SUPERVISED = [
+    ControllerConfig.for_law("pfl1", torque_limit=20.0),
+    ControllerConfig.for_law("pfl1", capture=Capture(kind="box"), switch=True),
+    ControllerConfig.for_law("pfl1", capture=Capture(level=60.0, release=80.0)),
+    ControllerConfig.for_law("pfl1", switch=False),
+    ControllerConfig.for_law("pfl2", reference="sat"),
+    ControllerConfig.for_law("pfl2", reference="sgn", torque_limit=5.0),
+    ControllerConfig.for_law("energy"),
+    ControllerConfig.for_law("lqr"),
+]
+
+
+@pytest.mark.parametrize("config", SUPERVISED, ids=lambda c: c.describe())
+def test_traced_torque_and_supervisor_equal_the_numpy_laws(model, rng, config):
+    """At random states and both modes, with M and b from MuJoCo: the same numbers as the NumPy path."""
+    law, gains, nominal = compile_controller(config, model.params)
+    torque = scalar_program(lambda x, M, b, mode: controllers.torque(M, b, x, mode, law, gains, nominal),
+                            [0.0] * 4, [[0.0] * 2] * 2, [0.0] * 2, 0)
+    next_mode = scalar_program(lambda mode, x: controllers.next_mode(mode, x, law, gains, nominal), 0, [0.0] * 4)
+    data = mujoco.MjData(model.mj)
+    for x in np.concatenate([rng.uniform(-4, 4, (40, 4)), np.pi / 2 * np.eye(4)[:1] + rng.normal(0, 0.1, (20, 4))]):
+        set_state(model.mj, data, x)
+        M, b = mass_and_bias(model.mj, data)
+        for mode in (controllers.SWING, controllers.BALANCE):
+            want = controllers.torque(np.asarray(M), np.asarray(b), x, np.int32(mode), law, gains, nominal)
+            assert torque(x.tolist(), M, b, mode) == want
+            assert next_mode(mode, x.tolist()) == controllers.next_mode(np.int32(mode), x, law, gains, nominal)
