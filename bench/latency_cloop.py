@@ -1,0 +1,69 @@
+"""Wall time of one 20 s Sigma1 rollout (kp = 40, kd = 8, dt = 1 ms) on the MuJoCo C closed loop.
+
+    python bench/latency_cloop.py                 # best of 5 per feedback
+    python bench/latency_cloop.py --repeat 9 --duration 20
+
+Times `spong_mj.rollout.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
+runs it, tracing of its programs included) from the near-hanging start, for continuous
+and zoh feedback, and prints the best and the median wall time of `--repeat` runs and
+the best CPU time of the process, with the CPU and the load average: on a shared
+machine the best figures are the least disturbed by other work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from spong_mj.controllers import ControllerConfig, compile_controller  # noqa: E402
+from spong_mj.metrics import SuccessRule  # noqa: E402
+from spong_mj.model import load_model  # noqa: E402
+from spong_mj.rollout import simulate_mujoco, steps_for  # noqa: E402
+
+X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
+
+
+def rollout_seconds(model, feedback: str, duration: float, dt: float) -> tuple[float, float]:
+    """(wall, CPU) seconds of one rollout."""
+    law, gains, nominal = compile_controller(ControllerConfig.for_law("pfl1", kp=40.0, kd=8.0, feedback=feedback),
+                                             model.params, model.torque_range)
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulate_mujoco(model, law, gains, nominal, X0, steps_for(duration, dt), dt, SuccessRule())
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or platform.machine()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--dt", type=float, default=1e-3)
+    args = parser.parse_args()
+    model = load_model()
+    print(f"{cpu_name()} x {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}, Python {platform.python_version()};"
+          f" {args.duration:g} s rollout at dt = {args.dt:g} s, best and median of {args.repeat}")
+    for feedback in ("continuous", "zoh"):
+        wall, cpu = zip(*(rollout_seconds(model, feedback, args.duration, args.dt) for _ in range(args.repeat)))
+        print(f"  {feedback:10s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
+              f"  CPU: best {min(cpu):.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
