@@ -107,13 +107,16 @@ class BatchRunner:
         for name in cells.plant:
             if name not in PLANT_AXES:
                 raise InputError(f"cannot vary plant parameter {name!r}; allowed: {', '.join(PLANT_AXES)}")
+        if x0 is None and not cells.x0:
+            raise InputError("BatchRunner: give x0 = (q1, q2, dq1, dq2) in paper coordinates, or map it"
+                             " (CellSpec(x0=True))")
         if (noise_sigma or delay) and config.feedback != "zoh":
             raise InputError("--obs-noise and --delay model a sampled controller: use --feedback zoh")
         if delay < 0 or not math.isfinite(noise_sigma) or noise_sigma < 0:
             raise InputError(f"delay must be >= 0 steps and noise sigma >= 0, got {delay}, {noise_sigma}")
         self.dtype = check_dtype(dtype)
         self.cells = cells
-        self.devices = jax.devices()
+        self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)
         self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
                                     fused=config.law.supports("fused"))
         self.n_steps = steps_for(duration, dt)

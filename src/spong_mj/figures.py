@@ -246,8 +246,10 @@ COMPARE_AXES = {  # the two main gains of each law, on grids of the same size
 }
 
 
-def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: str = "analytic"):
-    """Sigma1, Sigma2 and energy shaping on n x n grids of their two main gains, same horizon and x0."""
+def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: str = "analytic",
+                 progress: Callable[[str, int, int], None] | None = None):
+    """Sigma1, Sigma2 and energy shaping on n x n grids of their two main gains, same horizon and x0.
+    progress(law, cells_done, n_cells): called as each map runs (see `gain_map`)."""
     from spong_mj.gainmap import gain_map
     from spong_mj.results import map_parts
 
@@ -255,16 +257,17 @@ def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: st
     for law, axes in COMPARE_AXES.items():
         values = {name: np.linspace(lo, hi, n) for name, (lo, hi) in axes.items()}
         maps_dir.mkdir(parents=True, exist_ok=True)
+        report = None if progress is None else lambda done, total, _rate, law=law: progress(law, done, total)
         maps[law] = map_parts(gain_map(law, **values, duration=duration, engine=engine,
-                                       out=maps_dir / f"compare_{law}.npz", log=lambda *_: None))
+                                       out=maps_dir / f"compare_{law}.npz", progress=report, log=lambda *_: None))
     return maps
 
 
 def fig_compare(model: AcrobotModel, out: Path, maps_dir: Path | None = None, n: int = 24, duration: float = 60.0,
-                engine: str = "analytic") -> Path:
+                engine: str = "analytic", progress: Callable[[str, int, int], None] | None = None) -> Path:
     """One PNG: capture maps (time to capture) and peak torque of the three swing-up laws side by side;
-    the maps are written to maps_dir (default: beside the figure)."""
-    maps = compare_maps(maps_dir or out, n, duration, engine)
+    the maps are written to maps_dir (default: beside the figure); progress as in `compare_maps`."""
+    maps = compare_maps(maps_dir or out, n, duration, engine, progress)
     names = {"pfl1": "$\\Sigma_1$ (non-collocated PFL)", "pfl2": "$\\Sigma_2$ (collocated PFL, atan)",
              "energy": "energy shaping"}
     fig = Figure(figsize=(15, 8.5))

@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from spong_mj import distributed
 from spong_mj.batch import KERNELS, BatchRunner, CellSpec, cell_values
 from spong_mj.controllers import FEEDBACK, Capture, ControllerConfig
 from spong_mj.errors import InputError
@@ -344,6 +345,13 @@ def check_size(n_cells: int, n_values: int = 0, folder: str | Path | None = None
         check_disk(f"a map of {n_cells:,} cells", copies * n_cells * BYTES_PER_CELL, folder)
 
 
+class _NoStore:
+    """What a process other than process 0 keeps at the end: nothing (process 0 assembles)."""
+
+    def remove(self) -> None:
+        pass
+
+
 class _MemoryStore:
     """Finished chunks kept in memory (a map without a checkpoint folder)."""
 
@@ -377,6 +385,9 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     status (0 completed, 1 diverged), robust_fraction (plants or seeds vary); attrs = the metadata.
     JAX's x64 mode (float64) and matrix-product precision are set only while the map runs.
     A map that cannot fit in memory, or on the disk of `out` / `checkpoint`, is refused up front.
+    Under jax.distributed (`spong_mj.distributed.initialize`) every process computes its share of
+    the chunks into the (shared) checkpoint folder and process 0 assembles: it returns the map,
+    the other processes None.
     """
     config = controller if isinstance(controller, SweepConfig) else sweep_config(controller, **options)
     if isinstance(controller, SweepConfig) and options:
@@ -392,7 +403,11 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     x64 = jax.enable_x64(True) if config.dtype == "float64" else contextlib.nullcontext()
     # MJX in float32 on GPUs: keep matrix products out of TF32 (MJX vs MuJoCo C pitfall)
     with x64, jax.default_matmul_precision("highest"):
-        ds, store = _run(config, checkpoint, progress, log or _log.info)
+        lead = distributed.process()[0] == 0  # only process 0 logs, reports progress and writes
+        ds, store = _run(config, checkpoint, progress if lead else None,
+                         (log or _log.info) if lead else (lambda _: None))
+    if ds is None:
+        return None
     if out is not None:
         from spong_mj.results import save_map
 
@@ -426,13 +441,24 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     n_chunks = -(-n_cells // chunk)
     manifest = {"fingerprint": config.fingerprint(), "physics_sha256": plant_model.physics_sha256, "n_cells": n_cells,
                 "chunk": chunk}
+    index, n_processes = distributed.process()
+    distributed.agree(config.fingerprint())
+    if n_processes > 1 and checkpoint is None:
+        raise InputError("a map over several processes needs a checkpoint folder on a shared file system"
+                         " (the command line uses OUT.partial)")
     if checkpoint is not None:
         from spong_mj.checkpoint import ChunkStore
 
+        if index > 0:
+            distributed.barrier("spong_mj: store created")
         store = ChunkStore(checkpoint, manifest, MAP_ARRAYS, log)
+        if index == 0:
+            distributed.barrier("spong_mj: store created")
+        distributed.barrier("spong_mj: store opened")  # every process has listed the finished chunks
     else:
         store = _MemoryStore(MAP_ARRAYS)
     resumed = set(store.done)
+    mine = set(distributed.share([i for i in range(n_chunks) if i not in resumed]))
     t_setup = time.perf_counter() - t_start  # model, JAX devices, engine data
     t_compile = time.perf_counter()
     compiled = runner.compile(chunk) if len(resumed) < n_chunks else None
@@ -445,7 +471,7 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     if progress:
         progress(done_cells, n_cells, None)
     for i in range(n_chunks):
-        if i in resumed:
+        if i not in mine:
             continue
         lo, hi = i * chunk, min(n_cells, (i + 1) * chunk)
         batch = cell_values(axes, lo, hi, chunk, seed=cells.seed, scale=nominal_values)
@@ -456,13 +482,16 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         done_cells += hi - lo
         if progress:
             progress(done_cells, n_cells, (hi - lo) * steps / max(time.perf_counter() - t0, 1e-9))
+    distributed.barrier("spong_mj: chunks done")
+    if index > 0:
+        return None, _NoStore()
     flat = store.assemble(n_chunks)
     shape = tuple(len(v) for v in axes.values())
     arrays = {k: flat[k].reshape(shape) for k in MAP_ARRAYS}
     if plant_names or cells.seed:
         n_gain = len(gain_names)
         arrays["robust_fraction"] = arrays["captured"].reshape(arrays["captured"].shape[:n_gain] + (-1,)).mean(-1)
-    ran = n_cells - sum(min(chunk, n_cells - i * chunk) for i in resumed)
+    ran = sum(min(chunk, n_cells - i * chunk) for i in mine)
     meta = {
         "kind": "spong_mj gain map",
         "config": config.as_dict(),
@@ -483,7 +512,7 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         "n_cells": n_cells, "steps_per_cell": steps, "chunk": chunk, "n_chunks": n_chunks,
         "plant_axes_are_factors": bool(plant_names),
         "timing": {"setup_s": t_setup, "compile_s": t_compile if compiled is not None else 0.0, "run_s": t_run,
-                   "cells_run": ran, "resumed_chunks": len(resumed),
+                   "cells_run": ran, "resumed_chunks": len(resumed), "processes": n_processes,
                    "steps_per_s": ran * steps / t_run if t_run > 0 else None},
         **provenance(),
     }

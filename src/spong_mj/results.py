@@ -9,6 +9,7 @@ exists is complete.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import platform
@@ -28,9 +29,10 @@ TRAJECTORY_ARRAYS = ("t", "q1", "q2", "dq1", "dq2", "tau", "mode", "energy")
 
 @contextlib.contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
-    """A temporary path beside `path`, ending in the same suffix (writers that go by the
-    suffix, like ffmpeg, still work); renamed onto `path` when the block succeeds."""
+    """A temporary path beside `path` (its folder made if missing), ending in the same suffix (writers
+    that go by the suffix, like ffmpeg, still work); renamed onto `path` when the block succeeds."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
@@ -45,33 +47,42 @@ def atomic_path(path: Path) -> Iterator[Path]:
 
 
 def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
-    """Refuse an output path that cannot be written, before any work is done: the folder is
-    created if missing and probed by creating and removing a file in it (permission bits do not
-    tell, e.g. for root in /proc or /sys)."""
+    """Refuse an output path that cannot be written, before any work is done and leaving nothing
+    behind: the nearest existing folder on the way is probed by creating and removing a file (or,
+    where folders are missing, a folder) in it; permission bits do not tell, e.g. for root in /proc.
+    Missing folders are made when the file is written."""
     path = Path(path)
     if path.suffix not in suffixes:
         raise InputError(f"output {path} must end in {' or '.join(suffixes)}")
-    parent = path.parent if str(path.parent) else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create folder {parent} for {path}: {exc.strerror}") from None
     if path.is_dir():
         raise InputError(f"output {path} is a folder")
+    parent = existing = path.parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
     try:
-        fd, probe = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
+        if not existing.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR))
+        if existing == parent:
+            fd, probe = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=parent)
+            os.close(fd)
+            os.unlink(probe)
+        else:
+            os.rmdir(tempfile.mkdtemp(prefix=".probe.", dir=existing))
     except OSError as exc:
-        raise InputError(f"output folder {parent} is not writable: {exc.strerror}") from None
+        if existing == parent and parent.is_dir():
+            raise InputError(f"output folder {parent} is not writable: {exc.strerror}") from None
+        raise InputError(f"cannot create folder {parent} for {path}: {exc.strerror}") from None
     if path.exists() and not os.access(path, os.W_OK):
         raise InputError(f"output {path} exists and is not writable")
     return path
 
 
-def gib(n_bytes: float) -> str:
-    """A byte count in GiB (or MiB below 1 GiB), for messages."""
-    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+def byte_size(n_bytes: float) -> str:
+    """A byte count for messages: '2.5 GiB', '58.6 KiB', '1000 bytes'."""
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n_bytes >= size:
+            return f"{n_bytes / size:.1f} {unit}"
+    return f"{n_bytes:.0f} bytes"
 
 
 def free_memory() -> int | None:
@@ -94,8 +105,8 @@ def check_memory(what: str, count: float, bytes_each: float, limit: Callable[[in
     available; limit(n) words the largest value allowed for n items (e.g. 'at most --grid 900')."""
     available = free_memory()
     if available is not None and count * bytes_each > available / 2:
-        raise InputError(f"{what} needs {gib(count * bytes_each)} of memory, this machine has {gib(available)}"
-                         f" available: {limit(int(available / 2 // bytes_each))}")
+        raise InputError(f"{what} needs {byte_size(count * bytes_each)} of memory, this machine has"
+                         f" {byte_size(available)} available: {limit(int(available / 2 // bytes_each))}")
 
 
 def check_disk(what: str, need: float, folder: str | Path) -> None:
@@ -105,7 +116,7 @@ def check_disk(what: str, need: float, folder: str | Path) -> None:
         folder = folder.parent
     free = shutil.disk_usage(folder).free
     if need > free:
-        raise InputError(f"{what} needs {gib(need)} on disk, {folder} has {gib(free)} free")
+        raise InputError(f"{what} needs {byte_size(need)} on disk, {folder} has {byte_size(free)} free")
 
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
@@ -117,13 +128,13 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict) -> Pat
     return path
 
 
-def existing_file(path: str | Path) -> Path:
-    """The path of an existing file; a folder or a missing path is refused."""
+def existing_file(path: str | Path, what: str = "file") -> Path:
+    """The path of an existing file; a folder or a missing path is refused ('{what} not found: ...')."""
     path = Path(path)
     if path.is_dir():
-        raise InputError(f"{path} is a folder, not a file")
+        raise InputError(f"{path} is a folder, not a {what}")
     if not path.is_file():
-        raise InputError(f"file not found: {path}")
+        raise InputError(f"{what} not found: {path}")
     return path
 
 

@@ -29,7 +29,7 @@ def check_sizes(n_states: int, duration: float, dt: float = 1e-3) -> None:
     check_memory(f"--states {n_states:,}", n_states, BYTES_PER_STATE, lambda m: f"at most --states {m:,} here")
     n = round(duration / dt) + 1
     check_memory(f"--duration {duration:g} s ({n:,} samples)", n, BYTES_PER_SAMPLE,
-                 lambda m: f"at most --duration {(m - 1) * dt:g} here")
+                 lambda m: f"at most --duration {(m - 1) * dt:g} s here")
 
 
 def random_states(n: int, seed: int) -> np.ndarray:

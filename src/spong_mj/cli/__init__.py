@@ -93,10 +93,7 @@ def check_model_file(text: str) -> str:
     """An MJCF path that names an existing file (a folder or a missing path is refused)."""
     from spong_mj.results import existing_file
 
-    try:
-        existing_file(text)
-    except InputError as exc:
-        raise InputError(f"MJCF {exc}") from None
+    existing_file(text, "model file")
     return text
 
 

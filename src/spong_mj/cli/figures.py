@@ -11,10 +11,11 @@ compare_*.npz, go beside the figure).  Single closed loops run on MuJoCo C (RK4,
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Sequence
 
-from spong_mj.cli import Parser, model_file, run
+from spong_mj.cli import Parser, model_file, progress_bar, run
 from spong_mj.errors import InputError
 
 
@@ -44,10 +45,35 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     model = load_model(args.model)
     for name in names:
-        written = FIGURES[name](model, out)
+        if name == "compare":  # three gain maps, each with its progress bar
+            sys.stderr.write("compare: three gain maps (set-up and compile before each map's progress bar) ...\n")
+            progress, close = map_bars()
+            try:
+                written = FIGURES[name](model, out, progress=progress)
+            finally:
+                close()
+        else:
+            written = FIGURES[name](model, out)
         for path in written if isinstance(written, list) else [written]:
             print(f"wrote {path}")
     return 0
+
+
+def map_bars():
+    """A progress(law, cells_done, n_cells) callback drawing one tqdm bar per map on stderr, and its closer."""
+    bars = {}
+
+    def close() -> None:
+        for _, close_bar in bars.values():
+            close_bar()
+
+    def progress(law: str, done: int, total: int) -> None:
+        if law not in bars:
+            close()
+            bars[law] = progress_bar(f"compare: {law} map", True)
+        bars[law][0](done, total)
+
+    return progress, close
 
 
 if __name__ == "__main__":

@@ -4,6 +4,8 @@ Batches of closed-loop rollouts on MJX (or the analytic JAX engine), one
 jit(vmap(...)) over the cells of a grid of gains, chunked, sharded over all local
 devices, resumable.  With no arguments it runs the embedded default map (Sigma1
 over kp x kd around the paper's gains) sized for a 2-core CPU in a few minutes.
+An --out that holds the map of the same configuration is reused; one that holds
+anything else is refused unless --force.
 """
 
 from __future__ import annotations
@@ -193,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for key in ("no_progress", "force"):
         if not isinstance(run_values.get(key, False), bool):
             raise InputError(f"{args.config}: {key} must be true or false, got {run_values[key]!r}")
+    if not isinstance(run_values.get("out", ""), str):
+        raise InputError(f"{args.config}: out must be a file name (a string), got {run_values['out']!r}")
     controller = cli.get("controller") or file_values.get("controller") or "pfl1"
     # a preset applies unless a config file is given without one
     values: dict[str, Any] = {"controller": controller}
@@ -250,7 +254,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
     from tqdm import tqdm
 
     from spong_mj.analysis import summary, verify
-    from spong_mj.gainmap import gain_map
+    from spong_mj.gainmap import check_size, gain_map, map_size
     from spong_mj.plots import plot_map
     from spong_mj.results import check_writable, save_map
 
@@ -260,6 +264,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
     if ds is not None:
         print(f"{out} holds the map of this configuration already: reused, no cells run (--force recomputes it)")
     else:
+        check_size(*map_size(config), folder=out.parent, copies=2)  # before saying that the work starts
         if progress:
             sys.stderr.write(f"setting up the {config.engine} engine and compiling a batch of cells"
                              " (seconds to a minute, before the progress bar) ...\n")
