@@ -1,8 +1,12 @@
 """Shared fixtures: float64 JAX, the default model, and jitted functions built once per session."""
 
+import os
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# the commands' persistent compilation cache stays off in tests (hermetic), except where a test sets a folder
+os.environ.setdefault("SPONG_MJ_COMPILE_CACHE", "off")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -185,3 +185,23 @@ print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
                           capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
     assert "cells 48 captured" in proc.stdout
+
+
+def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
+    """A repeated command loads its compiled program from JAX's persistent cache (counted by JAX's own
+    monitoring events, recorded in meta['timing']['compile_cache'])."""
+    env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
+    env.pop("JAX_ENABLE_X64", None)
+    counts = []
+    for i in range(2):
+        out = tmp_path / f"m{i}.npz"
+        proc = subprocess.run([sys.executable, "-m", "spong_mj.sweep", "--kp", "20:44:2", "--kd", "5:11:2",
+                               "--duration", "1", "--window", "0.5", "--engine", "analytic", "--no-progress",
+                               "--out", str(out)], capture_output=True, text=True, env=env)
+        assert proc.returncode == 0, proc.stderr
+        counts.append(sm.open_map(out).attrs["timing"]["compile_cache"])
+    assert counts == [{"hits": 0, "misses": 1}, {"hits": 1, "misses": 0}]
+    off = subprocess.run([sys.executable, "-m", "spong_mj.sweep", "--kp", "20:44:2", "--kd", "5:11:2", "--duration",
+                          "1", "--window", "0.5", "--engine", "analytic", "--no-progress", "--no-compile-cache",
+                          "--out", str(tmp_path / "off.npz")], capture_output=True, text=True, env=env)
+    assert off.returncode == 0 and sm.open_map(tmp_path / "off.npz").attrs["timing"]["compile_cache"]["hits"] == 0

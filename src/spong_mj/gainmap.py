@@ -345,6 +345,25 @@ def check_size(n_cells: int, n_values: int = 0, folder: str | Path | None = None
         check_disk(f"a map of {n_cells:,} cells", copies * n_cells * BYTES_PER_CELL, folder)
 
 
+@contextlib.contextmanager
+def _cache_events():
+    """Count JAX's persistent compilation cache hits and misses inside the block: {'hits': n, 'misses': m}."""
+    import jax
+
+    counts = {"hits": 0, "misses": 0}
+    names = {"/jax/compilation_cache/cache_hits": "hits", "/jax/compilation_cache/cache_misses": "misses"}
+
+    def listener(event: str, **_) -> None:
+        if event in names:
+            counts[names[event]] += 1
+
+    jax.monitoring.register_event_listener(listener)
+    try:
+        yield counts
+    finally:
+        jax.monitoring.unregister_event_listener(listener)
+
+
 class _NoStore:
     """What a process other than process 0 keeps at the end: nothing (process 0 assembles)."""
 
@@ -461,7 +480,8 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     mine = set(distributed.share([i for i in range(n_chunks) if i not in resumed]))
     t_setup = time.perf_counter() - t_start  # model, JAX devices, engine data
     t_compile = time.perf_counter()
-    compiled = runner.compile(chunk) if len(resumed) < n_chunks else None
+    with _cache_events() as cache:
+        compiled = runner.compile(chunk) if len(resumed) < n_chunks else None
     t_compile = time.perf_counter() - t_compile
     if compiled is not None:
         log(f"compiled a batch of {chunk} cells in {t_compile:.1f} s on {len(devices)} {devices[0].platform} device(s)")
@@ -513,6 +533,7 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         "plant_axes_are_factors": bool(plant_names),
         "timing": {"setup_s": t_setup, "compile_s": t_compile if compiled is not None else 0.0, "run_s": t_run,
                    "cells_run": ran, "resumed_chunks": len(resumed), "processes": n_processes,
+                   "compile_cache": cache,
                    "steps_per_s": ran * steps / t_run if t_run > 0 else None},
         **provenance(),
     }

@@ -271,3 +271,28 @@ def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
     g.add_argument("--x0", default=DEFAULT_X0,
                    help="initial state q1,q2,dq1,dq2 in paper coordinates, 'pi' allowed"
                         f" (default {DEFAULT_X0}: 0.1 rad from the hanging rest)")
+
+
+# --- JAX's persistent compilation cache --------------------------------------------------------
+
+def add_compile_cache_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-compile-cache", action="store_true", default=None,
+                        help="don't use JAX's persistent compilation cache (default: on, in $SPONG_MJ_COMPILE_CACHE"
+                             " or ~/.cache/spong_mj/jax; SPONG_MJ_COMPILE_CACHE=off turns it off too)")
+
+
+def use_compile_cache(enabled: bool = True) -> str | None:
+    """Turn on JAX's persistent compilation cache for this command (a CLI entry point's set-up), so a
+    repeated command loads its compiled programs instead of compiling them; returns the folder."""
+    import os
+
+    setting = os.environ.get("SPONG_MJ_COMPILE_CACHE", "")
+    if not enabled or setting.lower() in ("off", "0", "no", "none"):
+        return None
+    folder = setting or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
+                                     "spong_mj", "jax")
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # a small map's programs too
+    return folder

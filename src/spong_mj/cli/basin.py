@@ -13,8 +13,17 @@ import math
 from typing import Sequence
 
 from spong_mj.basin import STATE_NAMES
-from spong_mj.cli import (Parser, add_model_args, load_model_from_args, nonnegative_float, positive_float,
-                          positive_int, run)
+from spong_mj.cli import (
+    Parser,
+    add_compile_cache_args,
+    add_model_args,
+    load_model_from_args,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    run,
+    use_compile_cache,
+)
 from spong_mj.cli.parsing import parse_axis
 from spong_mj.errors import InputError
 
@@ -47,8 +56,17 @@ def parse_slice(text: str) -> tuple[str, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.basin import (DEFAULT_BOX, DEFAULT_SLICES, check_sample_counts, check_sublevel, compute_basin,
-                                ellipsoid_volume, plot_rho_sweep, plot_slices, rho_sweep)
+    from spong_mj.basin import (
+        DEFAULT_BOX,
+        DEFAULT_SLICES,
+        check_sample_counts,
+        check_sublevel,
+        compute_basin,
+        ellipsoid_volume,
+        plot_rho_sweep,
+        plot_slices,
+        rho_sweep,
+    )
     from spong_mj.controllers import Capture
     from spong_mj.metrics import SuccessRule
     from spong_mj.results import check_writable, save_npz
@@ -81,7 +99,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--out", default="sweeps/basin.npz", help="result file (default sweeps/basin.npz); PNGs beside it")
     add_model_args(parser)
+    add_compile_cache_args(parser)
     args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
     box = parse_box(args.box)
     try:
         level_range = tuple(float(v) for v in args.levels.split(":"))

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from spong_mj.cli import Parser, model_file, progress_bar, run
+from spong_mj.cli import Parser, add_compile_cache_args, model_file, progress_bar, run, use_compile_cache
 from spong_mj.errors import InputError
 
 
@@ -26,7 +26,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="renders", metavar="DIR", help="output folder (default renders/)")
     parser.add_argument("--only", metavar="NAMES", help=f"comma-separated subset of {', '.join(FIGURES)}")
     parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    add_compile_cache_args(parser)
     args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
     if args.only is not None and not args.only.strip(","):
         raise InputError(f"--only {args.only!r} names no figure; allowed: {', '.join(FIGURES)}")
     names = list(FIGURES) if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]

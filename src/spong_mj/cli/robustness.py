@@ -14,10 +14,19 @@ import json
 import math
 from typing import Sequence
 
-from spong_mj.cli import Parser, add_model_args, load_model_from_args, nonnegative_float, positive_float, run
-from spong_mj.text import table
+from spong_mj.cli import (
+    Parser,
+    add_compile_cache_args,
+    add_model_args,
+    load_model_from_args,
+    nonnegative_float,
+    positive_float,
+    run,
+    use_compile_cache,
+)
 from spong_mj.cli.parsing import parse_assignment, parse_vary
 from spong_mj.errors import InputError
+from spong_mj.text import table
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -40,7 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--out", default="sweeps/robustness.json", help="JSON report (default sweeps/robustness.json)")
     add_model_args(parser)
+    add_compile_cache_args(parser)
     args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
     from spong_mj.results import check_writable, provenance
 
     out = check_writable(args.out, (".json",))

@@ -6,8 +6,19 @@ from typing import Sequence
 
 import numpy as np
 
-from spong_mj.cli import (Parser, add_controller_args, add_model_args, add_run_args, announce_run,
-                          check_run_memory, controller_from_args, load_model_from_args, run)
+from spong_mj.cli import (
+    Parser,
+    add_compile_cache_args,
+    add_controller_args,
+    add_model_args,
+    add_run_args,
+    announce_run,
+    check_run_memory,
+    controller_from_args,
+    load_model_from_args,
+    run,
+    use_compile_cache,
+)
 from spong_mj.cli.parsing import parse_state
 from spong_mj.metrics import SuccessRule
 from spong_mj.results import check_writable, save_trajectory
@@ -50,7 +61,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--engine", choices=ENGINES, default="mujoco",
                         help="mujoco: MuJoCo C, float64 (default); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
+    add_compile_cache_args(parser)
     args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
     config = controller_from_args(args)
     x0 = parse_state(args.x0)
     out = check_writable(args.out, (".npz",)) if args.out else None

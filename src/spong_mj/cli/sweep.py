@@ -17,8 +17,9 @@ import tomllib
 from pathlib import Path
 from typing import Any, Sequence
 
-from spong_mj.cli import (CONTROLLER_HELP, Parser, add_law_args, check_model_file, law_values, model_file,
-                          nonnegative_float, positive_float, positive_int, progress_bar, run)
+from spong_mj.cli import (CONTROLLER_HELP, Parser, add_compile_cache_args, add_law_args, check_model_file, law_values,
+                          model_file, nonnegative_float, positive_float, positive_int, progress_bar, run,
+                          use_compile_cache)
 from spong_mj.cli.parsing import parse_assignment, parse_axis, parse_state, parse_vary
 from spong_mj.errors import InputError
 
@@ -148,6 +149,17 @@ def build_parser() -> Parser:
                    help="overwrite --out even if it holds the map of another configuration")
     p.add_argument("--verify", type=int, default=None, metavar="N", help="re-simulate N random cells on MuJoCo C")
     p.add_argument("--no-progress", action="store_true", default=None, help="no progress bar")
+    d = p.add_argument_group("several processes (jax.distributed; the checkpoint OUT.partial on a shared file system)")
+    d.add_argument("--coordinator", metavar="HOST:PORT", default=None, help="process 0's address (with the next two)")
+    d.add_argument("--num-processes", type=positive_int, default=None, help="how many processes run this map")
+    d.add_argument("--process-id", type=int, default=None, help="this process's index, 0 .. N-1")
+    d.add_argument("--distributed", action="store_true", default=None,
+                   help="join the processes that JAX detects (Slurm, Open MPI) instead of the three options above")
+    d.add_argument("--dist-timeout", type=positive_int, default=None,
+                   help="seconds to wait for the coordinator and the other processes (default 60)")
+    d.add_argument("--heartbeat-timeout", type=positive_int, default=None,
+                   help="seconds after which a silent process counts as dead and the run ends (default 100)")
+    add_compile_cache_args(p)
     p.add_argument("--show", metavar="FILE", help="re-plot an existing map (and print its summary); no sweep")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"), help="cell-by-cell agreement of two maps; no sweep")
     return p
@@ -180,7 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if key in file_values:
             raise InputError(f"{args.config}: {key!r} is a command-line action, not a key of a config file")
     run_values = {k: file_values.pop(k) for k in RUN_KEYS if k in file_values}
-    skip = ("preset", "config", "out", "verify", "no_progress", "force", "show", "compare", "gain")
+    skip = ("preset", "config", "out", "verify", "no_progress", "force", "show", "compare", "gain") + DIST_KEYS
     cli = {k: v for k, v in vars(args).items() if v is not None and k not in skip}
     cli.update(law_values(args, axes=True))
     for key in RUN_KEYS:
@@ -211,8 +223,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = config_from_mapping(values, args.config or "options")
     out_name = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}.npz"
     out = run_values.get("out") or Path("sweeps") / out_name
+    join_processes(args)
+    use_compile_cache(not args.no_compile_cache)
     return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"),
                      force=bool(run_values.get("force")), argv=argv)
+
+
+DIST_KEYS = ("coordinator", "num_processes", "process_id", "distributed", "dist_timeout", "heartbeat_timeout",
+             "no_compile_cache")
+
+
+def join_processes(args) -> None:
+    """jax.distributed.initialize for --coordinator/--num-processes/--process-id or --distributed."""
+    from spong_mj import distributed
+
+    explicit = [args.coordinator, args.num_processes, args.process_id]
+    if args.distributed and any(v is not None for v in explicit):
+        raise InputError("--distributed detects the processes itself: give it without --coordinator,"
+                         " --num-processes and --process-id")
+    if args.distributed or any(v is not None for v in explicit):
+        distributed.initialize(*explicit, timeout_s=args.dist_timeout or 60,
+                               heartbeat_timeout_s=args.heartbeat_timeout or 100)
+    elif args.dist_timeout or args.heartbeat_timeout:
+        raise InputError("--dist-timeout and --heartbeat-timeout go with a distributed run (--coordinator ... or"
+                         " --distributed)")
 
 
 def check_alone(parser, args) -> None:
@@ -258,8 +292,12 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
     from spong_mj.plots import plot_map
     from spong_mj.results import check_writable, save_map
 
+    from spong_mj import distributed
+
+    lead, n_processes = distributed.process()[0] == 0, distributed.process()[1]
     out = check_writable(out, (".npz", ".nc"))
     ds = existing_map(out, config, force)
+    progress = progress and lead
     written = [out] if ds is None or verify_n else []
     if ds is not None:
         print(f"{out} holds the map of this configuration already: reused, no cells run (--force recomputes it)")
@@ -277,6 +315,9 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
             sys.stderr.write(f"finished chunks are kept in {out}.partial; resume with: {command}\n")
             raise
         close()
+        if ds is None:  # a process other than process 0: its share is in the checkpoint folder
+            print(f"process {distributed.process()[0]} of {n_processes}: its chunks are done; process 0 writes {out}")
+            return 0
     if verify_n:
         n = min(verify_n, ds["captured"].size)
         clamp = f" (the map has {n} cells)" if n < verify_n else ""

@@ -1,0 +1,126 @@
+"""Maps over several devices of one host (forced CPU devices) and several processes (jax.distributed on
+localhost): the same arrays as one device, one process; resume after a killed process; bad input."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import spong_mj as sm
+
+TINY = ["--kp", "20:44:3", "--kd", "5:11:5", "--duration", "1", "--window", "0.5", "--engine", "analytic",
+        "--no-progress"]  # 15 cells: divides neither 2, 3 nor 4
+
+
+def env_without_x64(**extra):
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "XLA_FLAGS")}
+    return {**env, **extra}
+
+
+def sweep(args, **kw):
+    return subprocess.run([sys.executable, "-m", "spong_mj.sweep", *args], capture_output=True, text=True, **kw)
+
+
+def assert_same_map(a, b):
+    a, b = sm.open_map(a), sm.open_map(b)
+    assert list(a.data_vars) == list(b.data_vars)
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    for name in a.attrs["axes"]:
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+
+
+@pytest.fixture(scope="module")
+def one_device(tmp_path_factory):
+    out = tmp_path_factory.mktemp("one") / "one.npz"
+    proc = sweep([*TINY, "--chunk", "4", "--out", str(out)], env=env_without_x64())
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+@pytest.mark.parametrize("n", [2, 4])
+@pytest.mark.parametrize("kernel", ["xla", "pallas"])
+def test_several_devices_give_the_one_device_map(n, kernel, one_device, tmp_path):
+    out = tmp_path / f"{n}.npz"
+    env = env_without_x64(XLA_FLAGS=f"--xla_force_host_platform_device_count={n}")
+    proc = sweep([*TINY, "--kernel", kernel, "--out", str(out)], env=env)
+    assert proc.returncode == 0, proc.stderr
+    ds = sm.open_map(out)
+    assert ds.attrs["device"]["count"] == n and ds.attrs["kernel"] == kernel
+    assert_same_map(out, one_device)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def start_processes(n, out, extra=(), **kw):
+    port = free_port()
+    return [subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *TINY, "--chunk", "2", "--out", str(out),
+                              "--coordinator", f"localhost:{port}", "--num-processes", str(n), "--process-id", str(i),
+                              *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=env_without_x64(), **kw) for i in range(n)]
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_several_processes_give_the_one_process_map(n, one_device, tmp_path):
+    out = tmp_path / "multi.npz"
+    procs = start_processes(n, out)
+    results = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
+    assert_same_map(out, one_device)
+    meta = sm.open_map(out).attrs
+    assert meta["timing"]["processes"] == n and meta["timing"]["cells_run"] < 15  # process 0 ran only its share
+    assert "wrote" in results[0][0] and "wrote" not in results[1][0]  # process 0 writes and reports
+    assert not (tmp_path / "multi.npz.partial").exists()
+
+
+def test_a_killed_process_is_resumed_by_a_rerun(one_device, tmp_path):
+    out = tmp_path / "killed.npz"
+    partial = tmp_path / "killed.npz.partial"
+    procs = start_processes(2, out, extra=["--heartbeat-timeout", "5", "--dt", "0.0005"])
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 2:
+        time.sleep(0.05)
+    procs[1].send_signal(signal.SIGKILL)
+    procs[0].communicate(timeout=120)  # the coordination service ends process 0 too (heartbeat timeout)
+    assert procs[0].returncode != 0 and not out.exists()
+    done_before = len(list(partial.glob("chunk_*.npz")))
+    assert 0 < done_before < 8
+    procs = start_processes(2, out, extra=["--dt", "0.0005"])
+    results = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
+    ref = tmp_path / "ref.npz"
+    proc = sweep([*TINY, "--dt", "0.0005", "--chunk", "2", "--out", str(ref)], env=env_without_x64())
+    assert proc.returncode == 0, proc.stderr
+    assert_same_map(out, ref)
+    assert sm.open_map(out).attrs["timing"]["resumed_chunks"] == done_before
+
+
+def test_bad_distributed_input(tmp_path):
+    out = str(tmp_path / "x.npz")
+    proc = sweep([*TINY, "--out", out, "--coordinator", "localhost:1234", "--num-processes", "2", "--process-id", "2"],
+                 env=env_without_x64())
+    assert proc.returncode == 2 and "--process-id must lie in 0..1, got 2" in proc.stderr
+    t0 = time.time()
+    proc = sweep([*TINY, "--out", out, "--coordinator", f"localhost:{free_port()}", "--num-processes", "2",
+                  "--process-id", "1", "--dist-timeout", "3"], env=env_without_x64())
+    assert proc.returncode == 2 and "cannot reach the coordinator" in proc.stderr and time.time() - t0 < 60
+    assert len(proc.stderr.strip().splitlines()) == 1
+    procs = start_processes(2, tmp_path / "m.npz")
+    procs[1].kill()
+    procs[1].wait()
+    port = procs[0].args[procs[0].args.index("--coordinator") + 1]
+    other = subprocess.run([sys.executable, "-m", "spong_mj.sweep", *TINY, "--duration", "2", "--chunk", "2",
+                            "--out", str(tmp_path / "m.npz"), "--coordinator", port, "--num-processes", "2",
+                            "--process-id", "1"], capture_output=True, text=True, env=env_without_x64(), timeout=300)
+    first = procs[0].communicate(timeout=300)
+    assert other.returncode == 2 and "different map configurations" in other.stderr
+    assert procs[0].returncode == 2 and "different map configurations" in first[1]
