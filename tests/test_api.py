@@ -163,7 +163,7 @@ def test_map_dataset_round_trips_and_old_files_open(tmp_path):
             np.testing.assert_array_equal(back[k].values, ds[k].values)
         assert back.attrs["config"] == ds.attrs["config"]
     old = sm.open_map(ROOT / "sweeps" / "large_pfl1_h100.npz")  # written before the law protocol
-    config = sm.gainmap.config_from_meta(old.attrs)
+    config = sm.mapconfig.config_from_meta(old.attrs)
     assert config.gain_axes()["kp"][-1] == 48.0 and config.law is sm.PFL1
 
 
@@ -173,7 +173,7 @@ def test_the_committed_default_map_is_reproduced_on_a_subgrid():
     script = """
 import sys, numpy as np, spong_mj as sm
 ref = sm.open_map(sys.argv[1])
-config = sm.gainmap.config_from_meta(ref.attrs)
+config = sm.mapconfig.config_from_meta(ref.attrs)
 ds = sm.gain_map(config.law, kp=ref["kp"].values[::4], kd=ref["kd"].values[::4], duration=config.duration,
                  engine=config.engine, dtype=config.dtype)
 for name in ("captured", "status", "t_capture", "peak_torque"):

@@ -12,7 +12,7 @@ from spong_mj import analytic, controllers, metrics
 from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
-from spong_mj.model import mass_and_bias, set_state
+from spong_mj.model import BoundData, default_model_path, has_passive_forces, load_model, mass_and_bias, set_state
 from spong_mj.rollout import simulate, steps_for
 from spong_mj.xp import TRACE, VEC, Vec, as_vec, external, namespace, scalar_program
 
@@ -90,13 +90,40 @@ def assert_same_run(traj, ref, atol=1e-12):
         np.testing.assert_array_equal(got, want, err_msg=name)
 
 
-@pytest.mark.parametrize("law, feedback", [("pfl1", "continuous"), ("pfl1", "zoh"), ("pfl2", "continuous"),
-                                           ("energy", "continuous")])
-def test_mujoco_c_loop_equals_the_numpy_reference_loop_over_20_s(model, law, feedback):
+def variant(edit, path=None):
+    """The default model's MjSpec edited by edit(spec): compiled (path None) or loaded from path."""
+    spec = mujoco.MjSpec.from_file(str(default_model_path()))
+    edit(spec)
+    if path is None:
+        return spec.compile()
+    path.write_text(spec.to_xml())
+    return load_model(path)
+
+
+def springs_and_dampers(spec):
+    for joint, stiffness, damping in zip(spec.joints, (0.3, 0.2), (0.05, 0.08)):
+        joint.stiffness, joint.damping = [stiffness, 0.0, 0.0], [damping, 0.0, 0.0]
+
+
+@pytest.mark.parametrize("law, feedback, duration", [("pfl1", "continuous", 20.0), ("pfl1", "zoh", 5.0),
+                                                     ("pfl2", "continuous", 5.0), ("energy", "continuous", 5.0)])
+def test_mujoco_c_loop_equals_the_numpy_reference_loop(model, law, feedback, duration):
+    """Over 20 s (pfl1 continuous) or 5 s, each past the capture where the law captures (~1.8-2.3 s)."""
     config = ControllerConfig.for_law(law, feedback=feedback)
-    traj = simulate(model, config, X0, 20.0)
-    assert traj.x.shape == (20001, 4) and traj.mode.dtype == np.int32
-    assert_same_run(traj, reference_loop(model, config, 20.0))
+    traj = simulate(model, config, X0, duration)
+    n = steps_for(duration, 1e-3) + 1
+    assert traj.x.shape == (n, 4) and traj.mode.dtype == np.int32
+    assert traj.meta["path"] == "MuJoCo C, traced scalar program per step"
+    assert_same_run(traj, reference_loop(model, config, duration))
+
+
+@pytest.mark.parametrize("feedback", ["continuous", "zoh"])
+def test_the_loop_of_a_model_with_springs_and_dampers_equals_the_reference_loop(tmp_path, feedback):
+    """qfrc_passive read and subtracted from the bias (BoundData.reads_passive)."""
+    damped = variant(springs_and_dampers, tmp_path / "damped.xml")
+    config = ControllerConfig.for_law("pfl1", feedback=feedback)
+    assert BoundData(damped.mj, mujoco.MjData(damped.mj)).reads_passive
+    assert_same_run(simulate(damped, config, X0, 3.0), reference_loop(damped, config, 3.0))
 
 
 def test_a_diverged_rollout_stops_and_is_padded_as_before(model):
@@ -110,6 +137,64 @@ def test_a_diverged_rollout_stops_and_is_padded_as_before(model):
     assert_same_run(traj, ref)
     assert np.all(np.isnan(traj.x[n:])) and np.all(np.isnan(traj.tau[n:])) and np.all(np.isnan(traj.energy[n:]))
     assert np.all(traj.mode[n:] == traj.mode[n - 1])
+
+
+def test_a_jax_trajectory_names_its_path(model):
+    traj = simulate(model, ControllerConfig.for_law("pfl1"), X0, 0.01, engine="analytic")
+    assert traj.meta["path"] == "jax (jit)"
+
+
+PASSIVE_SOURCES = {
+    "joint damping": lambda spec: setattr(spec.joints[0], "damping", [0.1, 0.0, 0.0]),
+    "polynomial damping": lambda spec: setattr(spec.joints[1], "damping", [0.0, 0.2, 0.0]),
+    "joint stiffness": lambda spec: setattr(spec.joints[1], "stiffness", [0.3, 0.0, 0.0]),
+    "polynomial stiffness": lambda spec: setattr(spec.joints[0], "stiffness", [0.0, 0.3, 0.0]),
+    "actuator damping": lambda spec: setattr(spec.actuators[0], "damping", [0.1, 0.0, 0.0]),
+    "gravity compensation": lambda spec: setattr(spec.bodies[1], "gravcomp", 0.5),
+    "fluid density": lambda spec: setattr(spec.option, "density", 1.2),
+    "fluid viscosity": lambda spec: setattr(spec.option, "viscosity", 0.1),
+}
+
+
+@pytest.mark.parametrize("source", PASSIVE_SOURCES)
+def test_has_passive_forces_sees_each_source_of_them(rng, source):
+    mj = variant(PASSIVE_SOURCES[source])
+    data = mujoco.MjData(mj)
+    assert has_passive_forces(mj) and BoundData(mj, data).reads_passive
+    forces = []
+    for x in rng.uniform(-3, 3, (5, 4)):
+        set_state(mj, data, x)
+        forces.append(data.qfrc_passive.copy())
+    assert np.any(forces), "the source acts"
+
+
+def test_bound_data_reads_mujocos_own_terms_bit_for_bit(model, rng):
+    """M from data.M equals mj_fullM, h + phi equals qfrc_bias - qfrc_passive; without passive
+    forces (qfrc_passive not read), qfrc_passive is +0.0 at every state."""
+    damped = variant(springs_and_dampers)
+    assert not has_passive_forces(model.mj)
+    for mj in (model.mj, damped):
+        data = mujoco.MjData(mj)
+        bound = BoundData(mj, data)
+        assert bound.reads_passive is (mj is damped)
+        for x in np.concatenate([rng.uniform(-4, 4, (50, 4)), [[-np.pi / 2, -0.0, 0.0, -0.0]]]):
+            bound.set_state(x.tolist())
+            M, b = bound.mass_and_bias()
+            full = np.zeros((2, 2))
+            mujoco.mj_fullM(mj, data, full)
+            assert np.asarray(M).tobytes() == full.tobytes()
+            assert np.asarray(b).tobytes() == (data.qfrc_bias - data.qfrc_passive).tobytes()
+            if mj is model.mj:
+                assert not np.any(data.qfrc_passive) and not np.any(np.signbit(data.qfrc_passive))
+
+
+def test_a_passive_callback_makes_bound_data_read_qfrc_passive(model):
+    mujoco.set_mjcb_passive(lambda m, d: None)
+    try:
+        assert BoundData(model.mj, mujoco.MjData(model.mj)).reads_passive
+    finally:
+        mujoco.set_mjcb_passive(None)
+    assert not BoundData(model.mj, mujoco.MjData(model.mj)).reads_passive
 
 
 # --- scalar programs -------------------------------------------------------------------
@@ -164,6 +249,38 @@ def test_program_folds_constants_shares_subexpressions_and_keeps_structure():
     assert program([1.5, 9.0], (4.0, 5.0)) == ((15.0, 3.0), (5.0, 7))
 
 
+def test_operations_with_a_known_result_need_no_line_and_give_the_programs_numbers():
+    """x * 1, x / 1, x - 0 and casts to x's own type, & and | with a constant bool, comparisons with
+    an infinity that never hold, maximum/minimum with the infinity that never wins, where with equal
+    branches: no line, the same numbers and types as NumPy (float x: -0.0, inf and nan included)."""
+    def f(a, n, c):
+        xp = namespace(a)
+        return (1.0 * a, a * 1.0, a / 1.0, a - 0.0, a.astype(np.float64), n * 1, n - 0, n.astype(np.int32),
+                c.astype(bool), c & True, True & c, c | False, c & False, True | c, a > np.inf, -np.inf > a,
+                a < -np.inf, np.inf < a, xp.maximum(a, -np.inf), xp.minimum(np.inf, a), xp.clip(a, -np.inf, np.inf),
+                xp.where(c, a, a))
+
+    program = scalar_program(f, 0.0, 0, False)
+    assert len(program.source.splitlines()) == 5  # def, three parameters, return
+    for a in SPECIAL:
+        for n in (0, -3):
+            for c in (False, True):
+                got, want = program(a, n, c), f(np.float64(a), np.int64(n), np.bool_(c))
+                for g, w in zip(got, want):
+                    assert same_number(g, w) and type(g) is type(w.item()), (a, n, c, g, w)
+
+
+def test_operations_that_change_a_number_keep_their_line():
+    """x + 0.0 (-0.0 + 0.0 is 0.0), x - -0.0, 1.0 * n of an int n (a float), True & n (an int), x > 1e308."""
+    def f(a, n):
+        return a + 0.0, 0.0 + a, a - -0.0, 1.0 * n, True & n, a > 1e308
+
+    program = scalar_program(f, 0.0, 0)
+    assert len(program.source.splitlines()) == 4 + 6
+    assert [type(v) for v in program(-0.0, 3)] == [float, float, float, float, int, bool]
+    assert program(-0.0, 3)[:2] == (0.0, 0.0) and math.copysign(1, program(-0.0, 3)[0]) == 1
+
+
 def test_external_calls_run_in_order_with_numbers_and_are_never_shared():
     log = []
 
@@ -215,11 +332,17 @@ def test_traced_torque_and_supervisor_equal_the_numpy_laws(model, rng, config):
     torque = scalar_program(lambda x, M, b, mode: controllers.torque(M, b, x, mode, law, gains, nominal),
                             [0.0] * 4, [[0.0] * 2] * 2, [0.0] * 2, 0)
     next_mode = scalar_program(lambda mode, x: controllers.next_mode(mode, x, law, gains, nominal), 0, [0.0] * 4)
+    modes = (controllers.SWING, controllers.BALANCE)
+    torque_in = {mode: scalar_program(lambda x, M, b, mode=mode: controllers.torque(M, b, x, mode, law, gains, nominal),
+                                      [0.0] * 4, [[0.0] * 2] * 2, [0.0] * 2) for mode in modes}  # the mode folded in
+    next_mode_from = {mode: scalar_program(lambda x, mode=mode: controllers.next_mode(mode, x, law, gains, nominal),
+                                           [0.0] * 4) for mode in modes}
     data = mujoco.MjData(model.mj)
     for x in np.concatenate([rng.uniform(-4, 4, (40, 4)), np.pi / 2 * np.eye(4)[:1] + rng.normal(0, 0.1, (20, 4))]):
         set_state(model.mj, data, x)
         M, b = mass_and_bias(model.mj, data)
-        for mode in (controllers.SWING, controllers.BALANCE):
+        for mode in modes:
             want = controllers.torque(np.asarray(M), np.asarray(b), x, np.int32(mode), law, gains, nominal)
-            assert torque(x.tolist(), M, b, mode) == want
-            assert next_mode(mode, x.tolist()) == controllers.next_mode(np.int32(mode), x, law, gains, nominal)
+            assert torque(x.tolist(), M, b, mode) == want == torque_in[mode](x.tolist(), M, b)
+            want = controllers.next_mode(np.int32(mode), x, law, gains, nominal)
+            assert next_mode(mode, x.tolist()) == want == next_mode_from[mode](x.tolist())

@@ -82,6 +82,17 @@ def test_several_processes_give_the_one_process_map(n, one_device, tmp_path):
     assert not (tmp_path / "multi.npz.partial").exists()
 
 
+def test_several_processes_on_mjx(tmp_path):
+    """MJX's model and data live on each process's own device (JAX's default device is process 0's)."""
+    one, multi = tmp_path / "one.npz", tmp_path / "multi.npz"
+    proc = sweep([*TINY, "--engine", "mjx", "--chunk", "2", "--out", str(one)], env=env_without_x64())
+    assert proc.returncode == 0, proc.stderr
+    procs = start_processes(2, multi, extra=["--engine", "mjx"])
+    results = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
+    assert_same_map(multi, one)
+
+
 def test_a_killed_process_is_resumed_by_a_rerun(one_device, tmp_path):
     out = tmp_path / "killed.npz"
     partial = tmp_path / "killed.npz.partial"

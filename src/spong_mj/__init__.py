@@ -11,7 +11,7 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - one closed loop: `simulate(controller, kp=..., duration=..., engine="mujoco"|"mjx"|"analytic")`
   -> `Trajectory` (t [s], x = (q1, q2, dq1, dq2) [rad, rad/s], tau [N m], mode, energy [J], verdict);
 - gain maps: `gain_map(controller, kp=[...], kd=[...], ...)` -> xarray.Dataset; `sweep_config`,
-  `SweepConfig`, `open_map`, `save_map`, `summary`, `verify`, `compare`, `plot_map`;
+  `SweepConfig`, `config_from_meta`, `open_map`, `save_map`, `summary`, `verify`, `compare`, `plot_map`;
 - studies: `basin_of_attraction` (the LQR's basin), `rank_robustness`, `validation_report`;
 - videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`;
 - settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`.
@@ -34,7 +34,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "SuccessRule": ("spong_mj.metrics", "SuccessRule"),
     "simulate": ("spong_mj.simulation", "simulate"),
     "Trajectory": ("spong_mj.rollout", "Trajectory"),
-    **{name: ("spong_mj.gainmap", name) for name in ("gain_map", "sweep_config", "SweepConfig")},
+    "gain_map": ("spong_mj.gainmap", "gain_map"),
+    **{name: ("spong_mj.mapconfig", name) for name in ("sweep_config", "SweepConfig", "config_from_meta")},
     **{name: ("spong_mj.results", name) for name in ("open_map", "save_map")},
     **{name: ("spong_mj.analysis", name) for name in ("summary", "verify", "compare")},
     "plot_map": ("spong_mj.plots", "plot_map"),

@@ -97,7 +97,7 @@ def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None]
     SweepConfig (default: rebuilt from its metadata).  progress(cells_done, n): called before the
     first cell and after each.
     """
-    from spong_mj.gainmap import config_from_meta
+    from spong_mj.mapconfig import config_from_meta
     from spong_mj.model import load_model
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import operator
 import os
 from functools import cached_property
 from importlib import resources
@@ -267,37 +266,85 @@ def apply_params(spec: mujoco.MjSpec, params: AcrobotParams) -> None:
 # --- dynamics terms from MuJoCo C ------------------------------------------------
 
 
-# paper_to_mujoco on four numbers, compiled to plain floats (the MuJoCo C loop sets a state at every RK4 stage)
+# paper_to_mujoco on four numbers, compiled to plain floats
 _paper_to_mujoco = scalar_program(paper_to_mujoco, [0.0] * 4)
+
+_FROM_VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)  # mj_forwardSkip from it: actuation, acceleration, constraint
 
 
 class BoundData:
-    """An MjData with its arrays bound once: states written in and the dynamics terms read
-    back as Python floats, cheaply enough for every RK4 stage of the MuJoCo C loop."""
+    """An MjData with its arrays bound once, as memoryviews, to functions of Python floats: cheap
+    enough for every RK4 stage of the MuJoCo C loop (a memoryview's item costs half a NumPy array's).
+
+    forward(q1, q2, dq1, dq2): write qpos = (q1, q2), qvel = (dq1, dq2) (MuJoCo coordinates),
+      run the position and velocity stages and return `read()`.
+    read(): M00, M10, M11 (data.M: M's lower triangle), then qfrc_bias, then qfrc_passive
+      where `reads_passive`, as one list (see `split`).
+    accelerate(ctrl): qacc, as a list, by the actuation, acceleration and constraint stages
+      under ctrl, at the state whose position and velocity stages data holds.
+    step(ctrl): one mj_step under ctrl; qpos and qvel after it, as one list.
+
+    reads_passive: whether the model has passive forces (`has_passive_forces`) or an mjcb_passive
+    callback is set; without, qfrc_passive stays +0.0 and h + phi = qfrc_bias exactly.
+    """
 
     def __init__(self, mj: mujoco.MjModel, data: mujoco.MjData):
+        if mj.M_colind.tolist() != [0, 0, 1]:
+            raise InputError("BoundData reads data.M as (M00, M10, M11): the elbow's dof must be the child of"
+                             " the shoulder's")
         self.mj, self.data = mj, data
-        self._qpos, self._qvel = data.qpos, data.qvel
-        self._qfrc_bias, self._qfrc_passive = data.qfrc_bias, data.qfrc_passive
-        self._M = np.empty((mj.nv, mj.nv))
+        self.reads_passive = has_passive_forces(mj) or mujoco.get_mjcb_passive() is not None
+        qpos, qvel, ctrl, qacc, M, bias = map(memoryview, (data.qpos, data.qvel, data.ctrl, data.qacc, data.M,
+                                                           data.qfrc_bias))
+        passive = memoryview(data.qfrc_passive)[:mj.nv if self.reads_passive else 0]
+        fwd_position, fwd_velocity, forward_skip, mj_step = (
+            mujoco.mj_fwdPosition, mujoco.mj_fwdVelocity, mujoco.mj_forwardSkip, mujoco.mj_step)
+
+        def read() -> list:
+            return M.tolist() + bias.tolist() + passive.tolist()
+
+        def forward(q1, q2, dq1, dq2) -> list:
+            qpos[0] = q1
+            qpos[1] = q2
+            qvel[0] = dq1
+            qvel[1] = dq2
+            fwd_position(mj, data)
+            fwd_velocity(mj, data)
+            return read()
+
+        def accelerate(u) -> list:
+            ctrl[0] = u
+            forward_skip(mj, data, _FROM_VELOCITY_STAGE, True)
+            return qacc.tolist()
+
+        def step(u) -> list:
+            ctrl[0] = u
+            mj_step(mj, data)
+            return qpos.tolist() + qvel.tolist()
+
+        self.read, self.forward, self.accelerate, self.step = read, forward, accelerate, step
+
+    def split(self, reading) -> tuple[list, list]:
+        """(M, h + phi) of a `read()` (floats, or traced numbers): M a list of rows, h + phi a list.
+
+        The bias in the paper's sense is qfrc_bias - qfrc_passive (MuJoCo solves
+        M qacc + qfrc_bias = qfrc_passive + qfrc_actuator); the coordinate offset of
+        `spong_mj.coords` leaves both unchanged.
+        """
+        m00, m10, m11, *forces = reading
+        bias = [forces[0] - forces[2], forces[1] - forces[3]] if self.reads_passive else forces
+        return [[m00, m10], [m10, m11]], bias
 
     def set_state(self, x) -> None:
         """Write x = (q1, q2, dq1, dq2) (paper coordinates, 4 numbers) and run the
         position and velocity stages (mass matrix, bias and passive forces)."""
-        (self._qpos[0], self._qpos[1]), (self._qvel[0], self._qvel[1]) = _paper_to_mujoco(x)
-        mujoco.mj_fwdPosition(self.mj, self.data)
-        mujoco.mj_fwdVelocity(self.mj, self.data)
+        qpos, qvel = _paper_to_mujoco(x)
+        self.forward(*qpos, *qvel)
 
     def mass_and_bias(self) -> tuple[list, list]:
-        """(M, h + phi) once the position/velocity stages have run, as Python floats:
-        M a list of rows, h + phi a list (np.asarray gives the arrays).
-
-        M is mj_fullM (mujoco >= 3.17 signature); the bias in the paper's sense is qfrc_bias - qfrc_passive
-        (MuJoCo solves M qacc + qfrc_bias = qfrc_passive + qfrc_actuator).  The
-        coordinate offset of `spong_mj.coords` leaves both unchanged.
-        """
-        mujoco.mj_fullM(self.mj, self.data, self._M)
-        return self._M.tolist(), list(map(operator.sub, self._qfrc_bias.tolist(), self._qfrc_passive.tolist()))
+        """(M, h + phi) once the position/velocity stages have run, as Python floats: `split`
+        of `read()` (np.asarray gives the arrays)."""
+        return self.split(self.read())
 
 
 def mass_and_bias(mj: mujoco.MjModel, data: mujoco.MjData) -> tuple[list, list]:
@@ -346,13 +393,14 @@ def physics_only(model: AcrobotModel) -> mujoco.MjModel:
 def put_mjx(model: AcrobotModel, dtype=None, strip: bool = True):
     """The MJX model (JAX implementation), floating-point leaves cast to dtype if given.
 
-    strip: build it from `physics_only(model)` (same M and bias, less kinematics work).
+    strip: build it from `physics_only(model)` (same M and bias, less kinematics work).  It lives on
+    this process's first device (under jax.distributed, JAX's default device may be another host's).
     """
     import jax
     import jax.numpy as jnp
 
     mjx = import_mjx()
-    mx = mjx.put_model(physics_only(model) if strip else model.mj, impl="jax")
+    mx = mjx.put_model(physics_only(model) if strip else model.mj, impl="jax", device=jax.local_devices()[0])
     if dtype is not None:
         dtype = jnp.dtype(dtype)
         mx = jax.tree_util.tree_map(
@@ -391,7 +439,13 @@ def mjx_terms(mx, dx, x, with_passive: bool = True):
 
 
 def has_passive_forces(mj: mujoco.MjModel) -> bool:
-    """Whether qfrc_passive can be non-zero (damping, stiffness, fluid, gravcomp)."""
+    """Whether mj_passive can make qfrc_passive non-zero: joint springs and dof dampers (linear,
+    polynomial, or an actuator's damping), tendons, flexes, gravity compensation, fluid forces,
+    adhesion or plugins (MuJoCo 3.17's sources).  False: qfrc_passive is +0.0, whatever the state
+    (an mjcb_passive callback aside)."""
     return bool(
-        np.any(mj.dof_damping) or np.any(mj.jnt_stiffness) or mj.opt.density or mj.opt.viscosity or np.any(mj.body_gravcomp)
+        np.any(mj.jnt_stiffness) or np.any(mj.jnt_stiffnesspoly) or np.any(mj.dof_damping)
+        or np.any(mj.dof_dampingpoly) or np.any(mj.actuator_damping) or np.any(mj.actuator_dampingpoly)
+        or mj.ntendon or mj.nflex or np.any(mj.body_gravcomp) or mj.opt.density or mj.opt.viscosity
+        or mj.flg_adhesion or mj.nplugin
     )

@@ -37,7 +37,7 @@ from spong_mj.controllers import (
     Nominal,
     compile_controller,
 )
-from spong_mj.coords import mujoco_to_paper
+from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import (
     AcrobotModel,
@@ -238,7 +238,7 @@ def make_plant(engine: str, model: AcrobotModel | None, params: AcrobotParams, d
     """Engine and plant data for a JAX rollout (engine 'mjx' needs the MuJoCo model)."""
     if engine == "mjx":
         mx = put_mjx(model, dtype)
-        dx = cast_floats(import_mjx().make_data(mx), dtype)
+        dx = cast_floats(import_mjx().make_data(mx, device=jax.local_devices()[0]), dtype)
         eng = Engine("mjx", passive=has_passive_forces(model.mj))
         return eng, Plant(mx, dx, cast_floats(params.lumped(), dtype))
     if engine == "analytic":
@@ -322,7 +322,7 @@ def simulate(
     }
     if engine == "mujoco":
         x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule)
-        meta["dtype"] = "float64"
+        meta["dtype"], meta["path"] = "float64", "MuJoCo C, traced scalar program per step"
     else:
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)
@@ -332,7 +332,7 @@ def simulate(
         )
         x, tau, mode, energy = (np.asarray(a) for a in (x, tau, mode, energy))
         verdict = Verdict(*(np.asarray(v) for v in verdict))
-        meta["dtype"] = str(jnp.dtype(dtype))
+        meta["dtype"], meta["path"] = str(jnp.dtype(dtype)), "jax (jit)"
     t = np.arange(n_steps + 1) * dt
     return Trajectory(t=t, x=x, tau=tau, mode=mode, energy=energy, verdict=verdict, meta=meta)
 
@@ -347,39 +347,30 @@ def simulate_mujoco(
     """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
 
     Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
-    the metrics traced once, with this rollout's gains and nominal model folded in, and
-    evaluated on Python floats; its MuJoCo calls (the forward stages, M and the bias
-    read from mjData, mj_step) run as external functions, in order.  Continuous
-    feedback runs MuJoCo's forward stages at the RK4 stages of STAGE_OFFSET /
-    STAGE_WEIGHT; zoh runs mj_step.
+    the metrics traced once for each supervisor mode the step can start in (the other
+    mode's branch of the torque dropped), with this rollout's gains and nominal model
+    folded in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
+    forward stages, M and the bias read from mjData, mj_step) run as external
+    functions, in order.  Continuous feedback runs MuJoCo's forward stages at the RK4
+    stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.
     """
     mj = model.mj
-    data = mujoco.MjData(mj)
-    bound = BoundData(mj, data)
-    qpos, qvel, ctrl, qacc = data.qpos, data.qvel, data.ctrl, data.qacc
+    bound = BoundData(mj, mujoco.MjData(mj))
     c = model.params.lumped()
     gear = model.torque_per_ctrl
+    forward = external(bound.forward, bound.read())
+    accelerate = external(bound.accelerate, [0.0] * 2)
+    step_mujoco = external(bound.step, [0.0] * 4)
 
-    def mujoco_terms(x):
+    def terms(x):
         """(M, h + phi) at x: x written into data, its position and velocity stages run."""
-        bound.set_state(x)
-        return bound.mass_and_bias()
+        qpos, qvel = paper_to_mujoco(x)
+        M, b = bound.split(forward(*qpos, *qvel))
+        return Vec(map(Vec, M)), Vec(b)
 
-    def mujoco_accelerations(tau):
+    def accelerations(tau):
         """qacc by MuJoCo's acceleration stages at the state in data, under elbow torque tau."""
-        ctrl[0] = tau / gear
-        mujoco.mj_forwardSkip(mj, data, ACCELERATION_STAGES, True)
-        return qacc.tolist()
-
-    def mujoco_step(tau):
-        """(qpos, qvel) after one mj_step (MuJoCo's RK4) from the state in data with tau held."""
-        ctrl[0] = tau / gear
-        mujoco.mj_step(mj, data)
-        return qpos.tolist(), qvel.tolist()
-
-    terms = external(mujoco_terms, ([[0.0] * 2] * 2, [0.0] * 2))
-    accelerations = external(mujoco_accelerations, [0.0] * 2)
-    step_mujoco = external(mujoco_step, ([0.0] * 2, [0.0] * 2))
+        return accelerate(tau / gear)
 
     def sample(x, mode, k, tally):
         """Sample k at x: the mode, the torque applied from it, the energy, the new tally."""
@@ -405,8 +396,9 @@ def simulate_mujoco(
         return x + (dt / 6.0) * total
 
     def zoh_step(x, mode, tau):
-        """One mj_step from x with tau held."""
-        return mujoco_to_paper(*step_mujoco(tau))
+        """One mj_step (MuJoCo's RK4) from x, whose stages data holds, with tau held."""
+        state = step_mujoco(tau / gear)
+        return mujoco_to_paper(state[..., :2], state[..., 2:])
 
     step = continuous_step if law.feedback == "continuous" else zoh_step
 
@@ -419,17 +411,22 @@ def simulate_mujoco(
     mode = controllers.initial_mode(law)
     start = metrics.start(np.asarray(x), np.int32(mode))
     tally = as_numbers(start)
-    first_sample = scalar_program(lambda x, mode, tally: sample(x, mode, 0, tally), x, mode, tally)
-    advance = scalar_program(step_and_sample, x, mode, 0.0, 1, tally)
+    first_sample = scalar_program(lambda x, tally: sample(x, mode, 0, tally), x, tally)
+
+    def advance_in(mode):
+        """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
+        return scalar_program(lambda x, tau, k, tally: step_and_sample(x, mode, tau, k, tally), x, 0.0, 1, tally)
+
+    advance = {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
     saved = (mj.opt.timestep, mj.opt.integrator)
     mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     try:
-        mode, tau, energy, tally = first_sample(x, mode, tally)
+        mode, tau, energy, tally = first_sample(x, tally)
         samples = [(x, tau, mode, energy)]
         for k in range(1, n_steps + 1):
             if tally[DIVERGED]:
                 break
-            x, mode, tau, energy, tally = advance(x, mode, tau, k, tally)
+            x, mode, tau, energy, tally = advance[mode](x, tau, k, tally)
             samples.append((x, tau, mode, energy))
     finally:
         mj.opt.timestep, mj.opt.integrator = saved
@@ -438,7 +435,6 @@ def simulate_mujoco(
     return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)))
 
 
-ACCELERATION_STAGES = mujoco.mjtStage.mjSTAGE_VEL  # mj_forwardSkip from here: actuation, acceleration, constraint
 DIVERGED = metrics.Tally._fields.index("diverged")
 
 

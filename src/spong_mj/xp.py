@@ -192,14 +192,16 @@ class Sym:
     """A traced number: each operation on it records a line `name = expression` of its program.
 
     Truth values are Python bools in the program: & and | act on them as on
-    boolean arrays, and ~ records `not`.
+    boolean arrays, and ~ records `not`.  kind: the number's Python type in the
+    program (bool, int or float; None where unknown), as its example's and
+    operands' types make it.
     """
 
-    __slots__ = ("name", "program")
+    __slots__ = ("kind", "name", "program")
     __array_ufunc__ = None  # a NumPy scalar defers to the reflected operators
 
-    def __init__(self, program: _Program, name: str):
-        self.program, self.name = program, name
+    def __init__(self, program: _Program, name: str, kind: type | None):
+        self.program, self.name, self.kind = program, name, kind
 
     def __bool__(self):
         raise TypeError("a traced number has no truth value: write the branch with xp.where")
@@ -236,13 +238,91 @@ def _literal(value) -> str:
     raise TypeError(f"a scalar program computes with numbers, got {type(value).__name__}")
 
 
+def _kind(value) -> type | None:
+    """The Python type of a number in a program: bool, int or float (None: not known, or no number)."""
+    if isinstance(value, Sym):
+        return value.kind
+    if isinstance(value, (bool, np.bool_)):
+        return bool
+    if isinstance(value, (int, np.integer)):
+        return int
+    return float if isinstance(value, (float, np.floating)) else None
+
+
+def _arithmetic_kind(*kinds):
+    return None if None in kinds else float if float in kinds else int
+
+
+def _logic_kind(a, b):
+    return bool if a is b is bool else int if {a, b} <= {bool, int} else None
+
+
+def _same_kind(*kinds):
+    return kinds[0] if all(k is kinds[0] for k in kinds) else None
+
+
+_MAXIMUM = "{0} if {0} >= {1} or {0} != {0} else {1}"
+_MINIMUM = "{0} if {0} <= {1} or {0} != {0} else {1}"
+_WHERE = "{1} if {0} else {2}"
+_FUNCTIONS = {"cos": float, "sin": float, "arctan": float, "sign": float, "isfinite": bool}
+_RESULT_KIND = {  # template -> the result's type from its operands' types
+    **dict.fromkeys(["{} + {}", "{} - {}", "{} * {}", "{} % {}", "-{}", "abs({})"], _arithmetic_kind),
+    "{} / {}": lambda a, b: None if None in (a, b) else float,
+    "{} & {}": _logic_kind, "{} | {}": _logic_kind,
+    **dict.fromkeys(["{} < {}", "{} <= {}", "{} > {}", "{} >= {}", "{} == {}", "{} != {}", "not {}"],
+                    lambda *_: bool),
+    **{f"{cast}({{}})": lambda _, kind=kind: kind for cast, kind in (("bool", bool), ("int", int), ("float", float))},
+    **{f"{name}({{}})": lambda _, kind=kind: kind for name, kind in _FUNCTIONS.items()},
+    _MAXIMUM: _same_kind, _MINIMUM: _same_kind, _WHERE: lambda _, a, b: _same_kind(a, b),
+}
+
+
+def _constant(value, *equal_to) -> bool:
+    """Whether value is a constant equal to one of equal_to (with its sign, for a zero)."""
+    return not isinstance(value, Sym) and _kind(value) is not None and any(
+        value == v and math.copysign(1.0, value) == math.copysign(1.0, v) for v in equal_to)
+
+
+def _without_line(template: str, operands, kind):
+    """The result of an operation that needs no line whatever its traced operands (an operand
+    itself, or a constant), else None: x * 1, x / 1, x - 0 and casts of their own type, & and |
+    with a constant bool, comparisons with an infinity that never hold, maximum/minimum with
+    the infinity that never wins, where with equal branches.  Each gives the program's own result
+    exactly (floats x * 1.0 == x, also for -0.0, inf and nan)."""
+    a, b = operands[0], operands[-1]
+    if kind is None:
+        return None
+    if template == "{} * {}":
+        return b if _constant(a, 1) and kind is _kind(b) else a if _constant(b, 1) and kind is _kind(a) else None
+    if template in ("{} / {}", "{} - {}"):
+        neutral = 1 if template == "{} / {}" else 0
+        return a if _constant(b, neutral) and kind is _kind(a) else None
+    if template in ("bool({})", "int({})", "float({})"):
+        return a if kind is _kind(a) else None
+    if template in ("{} & {}", "{} | {}") and kind is bool:
+        absorbing = template == "{} | {}"  # x | True is True, x & False is False
+        for constant, other in ((a, b), (b, a)):
+            if not isinstance(constant, Sym):
+                return np.bool_(absorbing) if bool(constant) is absorbing else other
+    if (template == "{} > {}" and (_constant(b, math.inf) or _constant(a, -math.inf))
+            or template == "{} < {}" and (_constant(b, -math.inf) or _constant(a, math.inf))):
+        return np.False_
+    if template in (_MAXIMUM, _MINIMUM):
+        never_wins = -math.inf if template == _MAXIMUM else math.inf
+        return a if _constant(b, never_wins) else b if _constant(a, never_wins) else None
+    if template == _WHERE and _literal(operands[1]) == _literal(operands[2]):
+        return operands[1]
+    return None
+
+
 _NAME = re.compile(r"\bv\d+\b")
 
 
 class _Program:
     """The lines recorded by traced numbers, in order, as (target, expression, kept).
 
-    An expression recorded twice gets one name; a call of an `external` function
+    An expression recorded twice gets one name; an operation whose result is known
+    without computing (`_without_line`) gets none; a call of an `external` function
     is kept (for its side effects) and in place, and never shared.
     """
 
@@ -252,16 +332,20 @@ class _Program:
         self.functions: dict[str, object] = {}  # the program's globals for its external calls
         self.n_names = 0
 
-    def new(self) -> Sym:
+    def new(self, kind: type | None) -> Sym:
         self.n_names += 1
-        return Sym(self, f"v{self.n_names - 1}")
+        return Sym(self, f"v{self.n_names - 1}", kind)
 
-    def emit(self, template: str, *operands) -> Sym:
+    def emit(self, template: str, *operands):
+        kind = _RESULT_KIND[template](*map(_kind, operands))
+        known = _without_line(template, operands, kind)
+        if known is not None:
+            return known
         expression = template.format(*map(_literal, operands))
         name = self.names.get(expression)
         if name is not None:
-            return Sym(self, name)
-        result = self.new()
+            return Sym(self, name, kind)
+        result = self.new(kind)
         self.names[expression] = result.name
         self.lines.append((result.name, expression, False))
         return result
@@ -279,7 +363,7 @@ class _Program:
         if isinstance(example, (tuple, list)):
             parts = [self.traced(e) for e in example]
             return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
-        return self.new()
+        return self.new(_kind(example))
 
     def source(self, params, result) -> str:
         """The function's text: unpack the parameters, run the lines the result needs and the calls, return it."""
@@ -348,8 +432,10 @@ def scalar_program(fn, *example):
     example: numbers, and tuples, lists or NamedTuples of them (a tuple or list is
     traced as a Vec).  The result takes arguments of that structure (any sequences)
     and returns what fn returns, each Vec, tuple or NamedTuple as a plain tuple.
-    Constants that fn closes over are folded into the program; common
-    subexpressions are computed once; `external` functions are called in order.
+    Constants that fn closes over are folded into the program, and so are operations
+    whose result is known (`_without_line`: call it with numbers of the examples'
+    types, float for 0.0); common subexpressions are computed once; `external`
+    functions are called in order.
     """
     program = _Program()
     params = [program.traced(e) for e in example]
@@ -374,11 +460,11 @@ def _function(name: str):
 
 
 def _maximum(a, b):
-    return _traced("{0} if {0} >= {1} or {0} != {0} else {1}", np.maximum, a, b)
+    return _traced(_MAXIMUM, np.maximum, a, b)
 
 
 def _minimum(a, b):
-    return _traced("{0} if {0} <= {1} or {0} != {0} else {1}", np.minimum, a, b)
+    return _traced(_MINIMUM, np.minimum, a, b)
 
 
 class _TraceNamespace:
@@ -405,7 +491,7 @@ class _TraceNamespace:
     def where(condition, a, b):
         if not isinstance(condition, Sym):
             return a if condition else b
-        return _componentwise(lambda a_, b_: condition.program.emit("{1} if {0} else {2}", condition, a_, b_), a, b)
+        return _componentwise(lambda a_, b_: condition.program.emit(_WHERE, condition, a_, b_), a, b)
 
     @staticmethod
     def asarray(a, dtype=None):

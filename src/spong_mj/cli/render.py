@@ -124,7 +124,7 @@ class MapReplay:
 
     def __init__(self, path: str):
         from spong_mj.analysis import gain_axis_names
-        from spong_mj.gainmap import config_from_meta
+        from spong_mj.mapconfig import config_from_meta
         from spong_mj.model import load_model
         from spong_mj.results import map_parts, open_map
 

@@ -31,7 +31,7 @@ ACTIONS = ("show", "compare", "config")  # command-line only: they replace the s
 def config_from_mapping(values: dict[str, Any], source: str):
     """A SweepConfig from option values as text or TOML values (LO:HI:N axes, 'pi' arithmetic,
     NAME=VALUE, NAME=±PCT:N), refusing unknown keys."""
-    from spong_mj.gainmap import FIELD_NAMES, sweep_config
+    from spong_mj.mapconfig import FIELD_NAMES, sweep_config
     from spong_mj.laws import builtin_numbers, resolve_law
 
     values = {k.replace("-", "_"): v for k, v in values.items()}
@@ -101,7 +101,7 @@ def load_toml(path: str) -> dict[str, Any]:
 
 def build_parser() -> Parser:
     from spong_mj.controllers import FEEDBACK
-    from spong_mj.gainmap import ENGINES, PRESETS
+    from spong_mj.mapconfig import ENGINES, PRESETS
     from spong_mj.batch import KERNELS
     from spong_mj.params import PLANT_AXES
 
@@ -166,7 +166,7 @@ def build_parser() -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.gainmap import PRESETS, SWEEP_LAWS
+    from spong_mj.mapconfig import PRESETS, SWEEP_LAWS
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -263,7 +263,7 @@ def check_alone(parser, args) -> None:
 def existing_map(out: Path, config, force: bool):
     """The map in `out` if the same configuration (and physics) made it; None if there is none or
     `force` is given; refused if `out` holds anything else."""
-    from spong_mj.gainmap import config_from_meta
+    from spong_mj.mapconfig import config_from_meta
     from spong_mj.model import load_model
     from spong_mj.results import open_map
 
