@@ -6,8 +6,11 @@
 Times `spong_mj.rollout.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
 runs it, tracing of its programs included) from the near-hanging start, for continuous
 and zoh feedback, and prints the best and the median wall time of `--repeat` runs and
-the best CPU time of the process, with the CPU and the load average: on a shared
-machine the best figures are the least disturbed by other work.
+the best CPU time of the process, each figure with the machine (CPU model, logical
+CPUs) and the load average before and after: on a shared machine the best figures
+are the least disturbed by other work.  As in `simulate`, the controller (its LQR
+design) is compiled just before each rollout: OpenBLAS's idle threads then spin for
+~0.1 s, counted in the CPU time (and, on two CPUs, felt in the wall time).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
@@ -49,6 +53,10 @@ def cpu_name() -> str:
         return platform.processor() or platform.machine()
 
 
+def load_average() -> str:
+    return " / ".join(f"{v:.2f}" for v in os.getloadavg()) + " (1 / 5 / 15 min)"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -56,12 +64,16 @@ def main() -> int:
     parser.add_argument("--dt", type=float, default=1e-3)
     args = parser.parse_args()
     model = load_model()
-    print(f"{cpu_name()} x {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}, Python {platform.python_version()};"
-          f" {args.duration:g} s rollout at dt = {args.dt:g} s, best and median of {args.repeat}")
+    machine = f"{cpu_name()}, {os.cpu_count()} logical CPUs"
+    print(f"machine: {machine}; load average {load_average()}; Python {platform.python_version()},"
+          f" mujoco {mujoco.__version__}")
+    print(f"one {args.duration:g} s Sigma1 rollout (kp 40, kd 8) at dt = {args.dt:g} s,"
+          f" best and median of {args.repeat}:")
     for feedback in ("continuous", "zoh"):
         wall, cpu = zip(*(rollout_seconds(model, feedback, args.duration, args.dt) for _ in range(args.repeat)))
         print(f"  {feedback:10s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
-              f"  CPU: best {min(cpu):.3f} s")
+              f"  CPU: best {min(cpu):.3f} s  [{machine}]")
+    print(f"load average after: {load_average()}")
     return 0
 
 

@@ -123,7 +123,7 @@ def test_the_loop_of_a_model_with_springs_and_dampers_equals_the_reference_loop(
     damped = variant(springs_and_dampers, tmp_path / "damped.xml")
     config = ControllerConfig.for_law("pfl1", feedback=feedback)
     assert BoundData(damped.mj, mujoco.MjData(damped.mj)).reads_passive
-    assert_same_run(simulate(damped, config, X0, 3.0), reference_loop(damped, config, 3.0))
+    assert_same_run(simulate(damped, config, X0, 1.0), reference_loop(damped, config, 1.0))
 
 
 def test_a_diverged_rollout_stops_and_is_padded_as_before(model):

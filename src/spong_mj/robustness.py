@@ -80,18 +80,21 @@ def plant_set_values(model, vary: Sequence[tuple[str, float, int]], plant_set: d
     return plants
 
 
-def rank(model, plants: dict[str, np.ndarray], *, map_path: str | None = None, feedback: str = "continuous",
-         torque_limit: float = math.inf, obs_noise: float = 0.0, delay: int = 0, engine: str = "mjx",
-         dtype: str = "float32", rule: SuccessRule = SuccessRule(),
+def rank(model, plants: dict[str, np.ndarray], *, map_path: str | None = None, extra: Sequence[tuple] = (),
+         feedback: str = "continuous", torque_limit: float = math.inf, obs_noise: float = 0.0, delay: int = 0,
+         engine: str = "mjx", dtype: str = "float32", rule: SuccessRule = SuccessRule(), duration: float = 20.0,
          progress: Callable[[str, dict], None] | None = None) -> list[dict]:
-    """The candidates (paper gains, documented defaults, the most robust cell of `map_path`) ranked by
-    the share of `plants` they capture; each row: candidate, law, gains and `evaluate`'s figures."""
+    """The candidates (paper gains, documented defaults, the most robust cell of `map_path`, and `extra`:
+    (label, law, gains) triples, a law being a name, 'module:NAME' or a `Law`) ranked by the share of
+    `plants` they capture; each row: candidate, law, gains and `evaluate`'s figures.  duration [s]:
+    per rollout for laws without a duration of their own in DURATIONS."""
     rows = []
-    for label, law, gains in candidates(map_path):
-        r = evaluate(model, law, gains, plants, duration=DURATIONS.get(law, 20.0), feedback=feedback,
+    for label, law, gains in [*candidates(map_path), *extra]:
+        name = law if isinstance(law, str) else law.name
+        r = evaluate(model, law, gains, plants, duration=DURATIONS.get(name, duration), feedback=feedback,
                      torque_limit=torque_limit, obs_noise=obs_noise, delay=delay, engine=engine, dtype=dtype,
                      rule=rule)
-        rows.append({"candidate": label, "law": law, "gains": gains, **r})
+        rows.append({"candidate": label, "law": name, "gains": gains, **r})
         if progress:
             progress(label, r)
     rows.sort(key=lambda r: -r["captured_fraction"])

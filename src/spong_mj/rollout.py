@@ -347,9 +347,9 @@ def simulate_mujoco(
     """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
 
     Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
-    the metrics traced once for each supervisor mode the step can start in (the other
-    mode's branch of the torque dropped), with this rollout's gains and nominal model
-    folded in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
+    the metrics traced once for each supervisor mode a step can run in (the other mode's
+    branch of the torque dropped), with this rollout's gains and nominal model folded
+    in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
     forward stages, M and the bias read from mjData, mj_step) run as external
     functions, in order.  Continuous feedback runs MuJoCo's forward stages at the RK4
     stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.
@@ -403,9 +403,11 @@ def simulate_mujoco(
     step = continuous_step if law.feedback == "continuous" else zoh_step
 
     def step_and_sample(x, mode, tau, k, tally):
-        """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k."""
+        """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k:
+        its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau and the tally."""
         x = step(x, mode, tau)
-        return (x, *sample(x, mode, k, tally))
+        mode, tau, energy, tally = sample(x, mode, k, tally)
+        return (*x, tau, mode, energy), x, mode, tau, tally
 
     x = np.asarray(x0, dtype=float).tolist()
     mode = controllers.initial_mode(law)
@@ -422,12 +424,12 @@ def simulate_mujoco(
     mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     try:
         mode, tau, energy, tally = first_sample(x, tally)
-        samples = [(x, tau, mode, energy)]
+        samples = [*x, tau, mode, energy]  # flat numbers: nothing for the garbage collector to trace
         for k in range(1, n_steps + 1):
             if tally[DIVERGED]:
                 break
-            x, mode, tau, energy, tally = advance[mode](x, tau, k, tally)
-            samples.append((x, tau, mode, energy))
+            sample, x, mode, tau, tally = advance[mode](x, tau, k, tally)
+            samples += sample
     finally:
         mj.opt.timestep, mj.opt.integrator = saved
     tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
@@ -443,11 +445,11 @@ def as_numbers(tree):
     return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
 
 
-def sampled_arrays(samples, n: int):
-    """x (n, 4), tau, mode, energy (n,) from a loop's (x, tau, mode, energy) samples;
-    those missing after a divergence are NaN, in the last mode."""
-    x, tau, mode, energy = (np.asarray(a) for a in zip(*samples))
-    missing = n - len(samples)
-    return (np.concatenate([x, np.full((missing, 4), np.nan)]), np.concatenate([tau, np.full(missing, np.nan)]),
-            np.concatenate([mode, np.full(missing, mode[-1])]).astype(np.int32),
-            np.concatenate([energy, np.full(missing, np.nan)]))
+def sampled_arrays(samples: list, n: int):
+    """x (n, 4), tau, mode, energy (n,) from a loop's samples (x, tau, mode, energy of each, one
+    after another); those missing after a divergence are NaN, in the last mode."""
+    rows = np.full((n, 7), np.nan)
+    got = np.reshape(samples, (-1, 7))
+    rows[:len(got)] = got
+    rows[len(got):, 5] = got[-1, 5]
+    return (np.ascontiguousarray(rows[:, :4]), rows[:, 4].copy(), rows[:, 5].astype(np.int32), rows[:, 6].copy())

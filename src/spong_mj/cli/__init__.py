@@ -217,6 +217,13 @@ def controller_from_args(args):
 
     law = resolve_law(args.controller)
     capture = dataclasses.replace(Capture.parse(args.capture), release=args.release)
+    return ControllerConfig(law, **law_settings(args, law), capture=capture, switch=not args.no_switch,
+                            torque_limit=args.torque_limit, feedback=args.feedback)
+
+
+def law_settings(args, law) -> dict:
+    """The command line's values for `law`: numbers for its gains and settings (--gain text evaluated,
+    'pi' allowed), choices for its options; checked by ControllerConfig."""
     values = law_values(args)
     for name, value in values.items():
         if isinstance(value, str) and name not in {o.name for o in law.options}:
@@ -224,8 +231,7 @@ def controller_from_args(args):
                 values[name] = float(eval_number(value))
             except ValueError:
                 raise InputError(f"--gain {name}: {value!r} is not a number") from None
-    return ControllerConfig(law, **values, capture=capture, switch=not args.no_switch,
-                            torque_limit=args.torque_limit, feedback=args.feedback)
+    return values
 
 
 BYTES_PER_SAMPLE = 150  # one sample of a trajectory (t, state, torque, mode, energy), with the engines' copies

@@ -24,6 +24,7 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
+from spong_mj.cli import law_settings
 from spong_mj.cli.parsing import parse_assignment, parse_vary
 from spong_mj.errors import InputError
 from spong_mj.text import table
@@ -45,6 +46,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--feedback", choices=("continuous", "zoh"), default=None,
                         help="default continuous, zoh with noise or delay")
     parser.add_argument("--map", help="add the most robust cell of this robustness map")
+    parser.add_argument("--controller", metavar="LAW", default=None,
+                        help="add a candidate: a law (built-in name or MODULE:NAME, a law of your own) with --gain values")
+    parser.add_argument("--gain", action="append", default=None, metavar="NAME=VALUE",
+                        help="a gain of --controller's law (repeatable; default: the law's documented values)")
+    parser.add_argument("--duration", type=positive_float, default=20.0,
+                        help="seconds per rollout of --controller's candidate (default 20)")
     parser.add_argument("--engine", choices=("mjx", "analytic"), default="mjx")
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--out", default="sweeps/robustness.json", help="JSON report (default sweeps/robustness.json)")
@@ -55,6 +62,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.results import check_writable, provenance
 
     out = check_writable(args.out, (".json",))
+    extra = []
+    if args.controller:
+        from spong_mj.controllers import ControllerConfig
+        from spong_mj.laws import resolve_law
+
+        law = resolve_law(args.controller)
+        gains = law_settings(args, law)
+        ControllerConfig(law, **gains)  # a gain the law does not have, or out of range: refused here
+        label = f"{law.name} ({', '.join(f'{k} {v:g}' for k, v in gains.items()) or 'documented gains'})"
+        extra.append((label, law, gains))
+    elif args.gain:
+        raise InputError("--gain gives the gains of --controller's candidate: give --controller too")
     if args.delay < 0:
         raise InputError(f"--delay must be >= 0 steps, got {args.delay}")
     feedback = args.feedback or ("zoh" if (args.obs_noise or args.delay) else "continuous")
@@ -63,8 +82,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     plant_set = dict(parse_assignment(s) for s in args.plant_set)
     plants = robustness.plant_set_values(model, varies, plant_set)
     rows = robustness.rank(
-        model, plants, map_path=args.map, feedback=feedback, torque_limit=args.torque_limit, obs_noise=args.obs_noise,
-        delay=args.delay, engine=args.engine, dtype=args.dtype, rule=SuccessRule(),
+        model, plants, map_path=args.map, extra=extra, duration=args.duration, feedback=feedback,
+        torque_limit=args.torque_limit, obs_noise=args.obs_noise, delay=args.delay, engine=args.engine, dtype=args.dtype, rule=SuccessRule(),
         progress=lambda label, r: print(f"  {label}: {100 * r['captured_fraction']:.0f} % of {r['n_plants']} plants",
                                         flush=True))
     print(f"Plants: {', '.join(f'{n} x (1 ± {p:g} %), {k} values' for n, p, k in varies) or 'nominal'}"

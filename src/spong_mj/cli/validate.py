@@ -12,7 +12,15 @@ import json
 import sys
 from typing import Sequence
 
-from spong_mj.cli import Parser, model_file, positive_float, positive_int, run
+from spong_mj.cli import (
+    Parser,
+    add_compile_cache_args,
+    model_file,
+    positive_float,
+    positive_int,
+    run,
+    use_compile_cache,
+)
 from spong_mj.cli.parsing import parse_assignment
 from spong_mj.params import PARAM_DOCS
 
@@ -26,7 +34,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
     parser.add_argument("--duration", type=positive_float, default=10.0, help="passive trajectory length [s] (default 10)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_compile_cache_args(parser)
     args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
     from spong_mj.validate import check_sizes
 
     check_sizes(args.states, args.duration)
