@@ -3,7 +3,7 @@
     python bench/latency_cloop.py                 # best of 5 per feedback
     python bench/latency_cloop.py --repeat 9 --duration 20
 
-Times `spong_mj.rollout.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
+Times `spong_mj.cloop.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
 runs it, tracing of its programs included) from the near-hanging start, for continuous
 and zoh feedback, and prints the best and the median wall time of `--repeat` runs and
 the best CPU time of the process, each figure with the machine (CPU model, logical
@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from spong_mj.controllers import ControllerConfig, compile_controller  # noqa: E402
 from spong_mj.metrics import SuccessRule  # noqa: E402
 from spong_mj.model import load_model  # noqa: E402
-from spong_mj.rollout import simulate_mujoco, steps_for  # noqa: E402
+from spong_mj.cloop import simulate_mujoco  # noqa: E402
+from spong_mj.rollout import steps_for  # noqa: E402
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
 

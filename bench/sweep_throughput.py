@@ -12,7 +12,7 @@ online metrics in the loop, dt = 1 ms):
   mjx-unrollU    the same with U RK4 steps per scan iteration
   analytic       spong_mj's pure-JAX engine (eqs. 1-2) as jit(vmap(lax loop)), unroll 1 and U
   analytic-pallas the same rollout code as one fused Pallas kernel per batch (spong_mj.fused; GPU only)
-  mujoco-c       MuJoCo C closed loop (spong_mj.rollout.simulate_mujoco, one Python thread)
+  mujoco-c       MuJoCo C closed loop (spong_mj.cloop.simulate_mujoco, one Python thread)
   mujoco-rollout MuJoCo C open loop (mujoco.rollout, all cores, controls given in advance): stepping only,
                  no feedback: an upper bound for any C closed loop
 Prints a table and writes JSON (--json).  Timings exclude compilation, which is reported separately.
@@ -38,7 +38,8 @@ import jax.numpy as jnp  # noqa: E402
 from spong_mj.batch import BatchRunner, CellSpec  # noqa: E402
 from spong_mj.controllers import ControllerConfig, compile_controller, with_values  # noqa: E402
 from spong_mj.metrics import SuccessRule  # noqa: E402
-from spong_mj.model import import_mjx, load_model, mjx_mass_and_bias, put_mjx  # noqa: E402
+from spong_mj.mjxmodel import import_mjx, mjx_mass_and_bias, put_mjx  # noqa: E402
+from spong_mj.model import load_model  # noqa: E402
 from spong_mj.rollout import Engine, Plant, cast_floats, make_plant, rollout  # noqa: E402
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
@@ -128,7 +129,7 @@ def time_jax(compiled, kp, repeats: int = 2) -> float:
 
 
 def mujoco_c_closed_loop(model, batch: int, n_steps: int, feedback: str) -> float:
-    from spong_mj.rollout import simulate_mujoco
+    from spong_mj.cloop import simulate_mujoco
 
     law, gains, nominal = compile_controller(ControllerConfig.for_law("pfl1", feedback=feedback), model.params)
     t0 = time.perf_counter()

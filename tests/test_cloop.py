@@ -14,7 +14,8 @@ from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
 from spong_mj.model import BoundData, default_model_path, has_passive_forces, load_model, mass_and_bias, set_state
 from spong_mj.rollout import simulate, steps_for
-from spong_mj.xp import TRACE, VEC, Vec, as_vec, external, namespace, scalar_program
+from spong_mj.scalar import TRACE, external, scalar_program
+from spong_mj.xp import VEC, Vec, as_vec, namespace
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from spong_mj.batch import plant_with_params
-from spong_mj.model import load_model, mjx_terms, physics_only, terms_at
+from spong_mj.mjxmodel import mjx_terms, physics_only
+from spong_mj.model import load_model, terms_at
 from spong_mj.errors import InputError
 from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import make_plant, simulate

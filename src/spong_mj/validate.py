@@ -49,7 +49,7 @@ def dynamics_agreement(model: AcrobotModel, states: np.ndarray) -> dict[str, flo
     import jax
     import jax.numpy as jnp
 
-    from spong_mj.model import import_mjx, mjx_terms, put_mjx
+    from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
 
     c = model.params.lumped()
     data = model.make_data()

@@ -11,17 +11,14 @@ arithmetic, `xp.stack(..., -1)`, `xp.concatenate(..., -1)` and elementwise
 functions act on the components, so the model, controller and metrics code runs
 on it unchanged, with no array of shape (..., 4) ever built.
 
-A fourth serves the MuJoCo C loop, where a NumPy ufunc on a 0-d array costs a
-microsecond: `scalar_program` runs a function once on traced numbers (`Sym`,
-with the namespace `TRACE`), recording each operation, and compiles what it
-recorded into one straight-line Python function of plain floats.
+A fourth serves the MuJoCo C loop: traced numbers (`spong_mj.scalar`), for which
+`namespace` returns the tracing namespace TRACE.
 """
 
 from __future__ import annotations
 
 import math
 import operator
-import re
 
 import jax
 import jax.numpy as jnp
@@ -79,7 +76,7 @@ class Vec(tuple):
 
     @property
     def dtype(self):
-        if isinstance(_first_leaf(self), Sym):
+        if isinstance(_first_leaf(self), Traced):
             return np.dtype(np.float64)  # a scalar program computes in Python floats
         return jnp.result_type(*iter(self))
 
@@ -140,19 +137,25 @@ class _VecNamespace:
 VEC = _VecNamespace()
 
 
+class Traced:
+    """Base of traced numbers (`spong_mj.scalar.Sym`): what `namespace` dispatches to TRACE."""
+
+    __slots__ = ()
+
+
 def namespace(*arrays):
     """TRACE if any argument is a traced number or a Vec of them, the Vec namespace if any
     argument is a Vec (or holds one as a direct member, as a Tally does), jax.numpy if any
     argument or pytree leaf is a JAX array, else numpy."""
     found_jax = False
     for a in arrays:
-        if isinstance(a, (Vec, Sym)):
+        if isinstance(a, (Vec, Traced)):
             return _vec_namespace(a)
         if isinstance(a, jax.Array):
             found_jax = True
         elif isinstance(a, (tuple, list, dict)):
             for v in a.values() if isinstance(a, dict) else a:
-                if isinstance(v, (Vec, Sym)):
+                if isinstance(v, (Vec, Traced)):
                     return _vec_namespace(v)
             found_jax = found_jax or any(isinstance(leaf, jax.Array) for leaf in jax.tree_util.tree_leaves(a))
     return jnp if found_jax else np
@@ -160,7 +163,11 @@ def namespace(*arrays):
 
 def _vec_namespace(v):
     """TRACE for a traced number or a Vec of them, else VEC."""
-    return TRACE if isinstance(_first_leaf(v), Sym) else VEC
+    if isinstance(_first_leaf(v), Traced):
+        from spong_mj.scalar import TRACE
+
+        return TRACE
+    return VEC
 
 
 def _first_leaf(v):
@@ -168,334 +175,3 @@ def _first_leaf(v):
     while type(v) is Vec and v:
         v = tuple.__getitem__(v, 0)
     return v
-
-
-# --- scalar programs ------------------------------------------------------------------
-
-
-def _binary(template: str):
-    """An operator method recording `template` on (self, other)."""
-    return lambda self, other: self.program.emit(template, self, other)
-
-
-def _reflected(template: str):
-    """The reflected operator method: `template` on (other, self)."""
-    return lambda self, other: self.program.emit(template, other, self)
-
-
-def _unary(template: str):
-    """An operator method recording `template` on self."""
-    return lambda self: self.program.emit(template, self)
-
-
-class Sym:
-    """A traced number: each operation on it records a line `name = expression` of its program.
-
-    Truth values are Python bools in the program: & and | act on them as on
-    boolean arrays, and ~ records `not`.  kind: the number's Python type in the
-    program (bool, int or float; None where unknown), as its example's and
-    operands' types make it.
-    """
-
-    __slots__ = ("kind", "name", "program")
-    __array_ufunc__ = None  # a NumPy scalar defers to the reflected operators
-
-    def __init__(self, program: _Program, name: str, kind: type | None):
-        self.program, self.name, self.kind = program, name, kind
-
-    def __bool__(self):
-        raise TypeError("a traced number has no truth value: write the branch with xp.where")
-
-    def astype(self, dtype):
-        return self.program.emit(f"{_CASTS[np.dtype(dtype).kind]}({{}})", self)
-
-    __add__, __radd__ = _binary("{} + {}"), _reflected("{} + {}")
-    __sub__, __rsub__ = _binary("{} - {}"), _reflected("{} - {}")
-    __mul__, __rmul__ = _binary("{} * {}"), _reflected("{} * {}")
-    __truediv__, __rtruediv__ = _binary("{} / {}"), _reflected("{} / {}")
-    __mod__, __rmod__ = _binary("{} % {}"), _reflected("{} % {}")
-    __and__, __rand__ = _binary("{} & {}"), _reflected("{} & {}")
-    __or__, __ror__ = _binary("{} | {}"), _reflected("{} | {}")
-    __lt__, __le__ = _binary("{} < {}"), _binary("{} <= {}")
-    __gt__, __ge__ = _binary("{} > {}"), _binary("{} >= {}")
-    __eq__, __ne__ = _binary("{} == {}"), _binary("{} != {}")
-    __neg__, __abs__, __invert__ = _unary("-{}"), _unary("abs({})"), _unary("not {}")
-
-
-_CASTS = {"b": "bool", "i": "int", "u": "int", "f": "float"}
-
-
-def _literal(value) -> str:
-    """A constant as program text (inf and nan are names of the program's globals)."""
-    if isinstance(value, Sym):
-        return value.name
-    if isinstance(value, (bool, np.bool_)):
-        return repr(bool(value))
-    if isinstance(value, (int, np.integer)):
-        return repr(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))
-    raise TypeError(f"a scalar program computes with numbers, got {type(value).__name__}")
-
-
-def _kind(value) -> type | None:
-    """The Python type of a number in a program: bool, int or float (None: not known, or no number)."""
-    if isinstance(value, Sym):
-        return value.kind
-    if isinstance(value, (bool, np.bool_)):
-        return bool
-    if isinstance(value, (int, np.integer)):
-        return int
-    return float if isinstance(value, (float, np.floating)) else None
-
-
-def _arithmetic_kind(*kinds):
-    return None if None in kinds else float if float in kinds else int
-
-
-def _logic_kind(a, b):
-    return bool if a is b is bool else int if {a, b} <= {bool, int} else None
-
-
-def _same_kind(*kinds):
-    return kinds[0] if all(k is kinds[0] for k in kinds) else None
-
-
-_MAXIMUM = "{0} if {0} >= {1} or {0} != {0} else {1}"
-_MINIMUM = "{0} if {0} <= {1} or {0} != {0} else {1}"
-_WHERE = "{1} if {0} else {2}"
-_FUNCTIONS = {"cos": float, "sin": float, "arctan": float, "sign": float, "isfinite": bool}
-_RESULT_KIND = {  # template -> the result's type from its operands' types
-    **dict.fromkeys(["{} + {}", "{} - {}", "{} * {}", "{} % {}", "-{}", "abs({})"], _arithmetic_kind),
-    "{} / {}": lambda a, b: None if None in (a, b) else float,
-    "{} & {}": _logic_kind, "{} | {}": _logic_kind,
-    **dict.fromkeys(["{} < {}", "{} <= {}", "{} > {}", "{} >= {}", "{} == {}", "{} != {}", "not {}"],
-                    lambda *_: bool),
-    **{f"{cast}({{}})": lambda _, kind=kind: kind for cast, kind in (("bool", bool), ("int", int), ("float", float))},
-    **{f"{name}({{}})": lambda _, kind=kind: kind for name, kind in _FUNCTIONS.items()},
-    _MAXIMUM: _same_kind, _MINIMUM: _same_kind, _WHERE: lambda _, a, b: _same_kind(a, b),
-}
-
-
-def _constant(value, *equal_to) -> bool:
-    """Whether value is a constant equal to one of equal_to (with its sign, for a zero)."""
-    return not isinstance(value, Sym) and _kind(value) is not None and any(
-        value == v and math.copysign(1.0, value) == math.copysign(1.0, v) for v in equal_to)
-
-
-def _without_line(template: str, operands, kind):
-    """The result of an operation that needs no line whatever its traced operands (an operand
-    itself, or a constant), else None: x * 1, x / 1, x - 0 and casts of their own type, & and |
-    with a constant bool, comparisons with an infinity that never hold, maximum/minimum with
-    the infinity that never wins, where with equal branches.  Each gives the program's own result
-    exactly (floats x * 1.0 == x, also for -0.0, inf and nan)."""
-    a, b = operands[0], operands[-1]
-    if kind is None:
-        return None
-    if template == "{} * {}":
-        return b if _constant(a, 1) and kind is _kind(b) else a if _constant(b, 1) and kind is _kind(a) else None
-    if template in ("{} / {}", "{} - {}"):
-        neutral = 1 if template == "{} / {}" else 0
-        return a if _constant(b, neutral) and kind is _kind(a) else None
-    if template in ("bool({})", "int({})", "float({})"):
-        return a if kind is _kind(a) else None
-    if template in ("{} & {}", "{} | {}") and kind is bool:
-        absorbing = template == "{} | {}"  # x | True is True, x & False is False
-        for constant, other in ((a, b), (b, a)):
-            if not isinstance(constant, Sym):
-                return np.bool_(absorbing) if bool(constant) is absorbing else other
-    if (template == "{} > {}" and (_constant(b, math.inf) or _constant(a, -math.inf))
-            or template == "{} < {}" and (_constant(b, -math.inf) or _constant(a, math.inf))):
-        return np.False_
-    if template in (_MAXIMUM, _MINIMUM):
-        never_wins = -math.inf if template == _MAXIMUM else math.inf
-        return a if _constant(b, never_wins) else b if _constant(a, never_wins) else None
-    if template == _WHERE and _literal(operands[1]) == _literal(operands[2]):
-        return operands[1]
-    return None
-
-
-_NAME = re.compile(r"\bv\d+\b")
-
-
-class _Program:
-    """The lines recorded by traced numbers, in order, as (target, expression, kept).
-
-    An expression recorded twice gets one name; an operation whose result is known
-    without computing (`_without_line`) gets none; a call of an `external` function
-    is kept (for its side effects) and in place, and never shared.
-    """
-
-    def __init__(self):
-        self.lines: list[tuple[str, str, bool]] = []
-        self.names: dict[str, str] = {}  # expression -> name
-        self.functions: dict[str, object] = {}  # the program's globals for its external calls
-        self.n_names = 0
-
-    def new(self, kind: type | None) -> Sym:
-        self.n_names += 1
-        return Sym(self, f"v{self.n_names - 1}", kind)
-
-    def emit(self, template: str, *operands):
-        kind = _RESULT_KIND[template](*map(_kind, operands))
-        known = _without_line(template, operands, kind)
-        if known is not None:
-            return known
-        expression = template.format(*map(_literal, operands))
-        name = self.names.get(expression)
-        if name is not None:
-            return Sym(self, name, kind)
-        result = self.new(kind)
-        self.names[expression] = result.name
-        self.lines.append((result.name, expression, False))
-        return result
-
-    def call(self, fn, args, result_example):
-        """fn(*args) as a kept line; its result traced like result_example."""
-        function = f"f{len(self.functions)}"
-        self.functions[function] = fn
-        result = self.traced(result_example)
-        self.lines.append((_text(result), f"{function}({', '.join(map(_text, args))})", True))
-        return result
-
-    def traced(self, example):
-        """example with each number replaced by a new name; a plain tuple or list becomes a Vec."""
-        if isinstance(example, (tuple, list)):
-            parts = [self.traced(e) for e in example]
-            return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
-        return self.new(_kind(example))
-
-    def source(self, params, result) -> str:
-        """The function's text: unpack the parameters, run the lines the result needs and the calls, return it."""
-        needed, lines = set(_NAME.findall(_text(result))), []
-        for target, expression, kept in reversed(self.lines):
-            if kept or target in needed:
-                lines.append(f"    {target} = {expression}")
-                needed.update(_NAME.findall(expression))
-        head = [f"    {_text(p)} = p{i}" for i, p in enumerate(params)]
-        signature = ", ".join(f"p{i}" for i in range(len(params)))
-        return "\n".join([f"def program({signature}):", *head, *reversed(lines), f"    return {_text(result)}"])
-
-
-def external(fn, result_example):
-    """fn as one operation of a scalar program: called at run time, in order, with the numbers
-    of its (traced) arguments; its result, numbers shaped like result_example, is traced on."""
-
-    def call(*args):
-        program = next((leaf.program for leaf in _leaves(args) if isinstance(leaf, Sym)), None)
-        if program is None:
-            raise TypeError(f"{getattr(fn, '__name__', fn)}: an external function is called from a traced function"
-                            " with traced arguments")
-        return program.call(fn, args, result_example)
-
-    return call
-
-
-def _leaves(tree):
-    if isinstance(tree, (tuple, list)):
-        for t in tree:
-            yield from _leaves(t)
-    else:
-        yield tree
-
-
-def _text(tree) -> str:
-    """A (nested) tuple of numbers as program text."""
-    if isinstance(tree, (tuple, list)):
-        return "(" + "".join(f"{_text(t)}, " for t in tree) + ")"
-    return _literal(tree)
-
-
-def _sign(a):
-    return a if math.isnan(a) else float((a > 0) - (a < 0))
-
-
-def _nan_outside_domain(f):
-    """f, with NaN where math raises (cos(inf)), as NumPy gives."""
-    def safe(a):
-        try:
-            return f(a)
-        except ValueError:
-            return math.nan
-    return safe
-
-
-_PROGRAM_GLOBALS = {
-    "inf": math.inf, "nan": math.nan, "cos": _nan_outside_domain(math.cos), "sin": _nan_outside_domain(math.sin),
-    "arctan": np.arctan, "isfinite": math.isfinite, "sign": _sign,  # np.arctan: the digits of the NumPy path
-}
-
-
-def scalar_program(fn, *example):
-    """fn traced once on numbers shaped like `example` and compiled to straight-line Python.
-
-    example: numbers, and tuples, lists or NamedTuples of them (a tuple or list is
-    traced as a Vec).  The result takes arguments of that structure (any sequences)
-    and returns what fn returns, each Vec, tuple or NamedTuple as a plain tuple.
-    Constants that fn closes over are folded into the program, and so are operations
-    whose result is known (`_without_line`: call it with numbers of the examples'
-    types, float for 0.0); common subexpressions are computed once; `external`
-    functions are called in order.
-    """
-    program = _Program()
-    params = [program.traced(e) for e in example]
-    source = program.source(params, fn(*params))
-    scope = {**_PROGRAM_GLOBALS, **program.functions}
-    exec(compile(source, f"<scalar program {getattr(fn, '__qualname__', fn)}>", "exec"), scope)
-    scope["program"].source = source
-    return scope["program"]
-
-
-def _traced(template: str, eager, *operands):
-    """The recorded operation if any operand is traced, else eager(*operands)."""
-    for a in operands:
-        if isinstance(a, Sym):
-            return a.program.emit(template, *operands)
-    return eager(*operands)
-
-
-def _function(name: str):
-    """The program's function `name` of one number: recorded if traced, applied to a constant."""
-    return staticmethod(lambda a: _traced(f"{name}({{}})", _PROGRAM_GLOBALS[name], a))
-
-
-def _maximum(a, b):
-    return _traced(_MAXIMUM, np.maximum, a, b)
-
-
-def _minimum(a, b):
-    return _traced(_MINIMUM, np.minimum, a, b)
-
-
-class _TraceNamespace:
-    """numpy's functions as the laws use them, on traced numbers (a Vec of them for a vector).
-
-    maximum, minimum and clip propagate NaN as NumPy does; where records a
-    conditional expression (componentwise on Vecs).  Unlike NumPy, x / 0 raises.
-    """
-
-    pi = math.pi
-    int32 = np.int32
-    abs = staticmethod(abs)
-    cos, sin, arctan, sign, isfinite = map(_function, ("cos", "sin", "arctan", "sign", "isfinite"))
-    maximum = staticmethod(_maximum)
-    minimum = staticmethod(_minimum)
-    stack = staticmethod(_VecNamespace.stack)
-    concatenate = staticmethod(_VecNamespace.concatenate)
-
-    @staticmethod
-    def clip(a, lo, hi):
-        return _minimum(_maximum(a, lo), hi)
-
-    @staticmethod
-    def where(condition, a, b):
-        if not isinstance(condition, Sym):
-            return a if condition else b
-        return _componentwise(lambda a_, b_: condition.program.emit(_WHERE, condition, a_, b_), a, b)
-
-    @staticmethod
-    def asarray(a, dtype=None):
-        return Vec(a) if isinstance(a, (tuple, list)) and not isinstance(a, Vec) else a
-
-
-TRACE = _TraceNamespace()

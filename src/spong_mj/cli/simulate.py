@@ -30,7 +30,7 @@ def summary(traj: Trajectory) -> str:
     m, v = traj.meta, traj.verdict
     x0 = ", ".join(f"{a:.4g}" for a in m["x0"])
     head = (f"{m['description']}. From x0 = ({x0}) for {m['duration']:g} s at dt = {m['dt']:g} s"
-            f" ({m['integrator']}, {m['engine']} engine, {m['dtype']}).")
+            f" ({m['integrator']}, {m['engine']} engine: {m['path']}, {m['dtype']}).")
     switches = traj.switch_times()
     if int(v.status) != 0:
         bad = np.nonzero(~np.all(np.isfinite(traj.x), axis=1))[0]

@@ -1,0 +1,136 @@
+"""The closed loop on MuJoCo C: each RK4 step one traced scalar program, MuJoCo computing M and the bias.
+
+The JAX rollouts are in `spong_mj.rollout`; this loop shares their RK4 tableau
+(STAGE_OFFSET, STAGE_WEIGHT) and runs the same controller, supervisor and metrics
+code, traced once per rollout (`spong_mj.scalar`).
+"""
+
+from __future__ import annotations
+
+import jax
+import mujoco
+import numpy as np
+
+from spong_mj import analytic, controllers, metrics
+from spong_mj.controllers import Gains, Loop, Nominal
+from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
+from spong_mj.metrics import SuccessRule, Verdict
+from spong_mj.model import AcrobotModel, BoundData
+from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
+from spong_mj.scalar import TRACE, external, scalar_program
+from spong_mj.xp import Vec
+
+
+def simulate_mujoco(
+    model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
+    rule: SuccessRule,
+):
+    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
+
+    Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
+    the metrics traced once for each supervisor mode a step can run in (the other mode's
+    branch of the torque dropped), with this rollout's gains and nominal model folded
+    in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
+    forward stages, M and the bias read from mjData, mj_step) run as external
+    functions, in order.  Continuous feedback runs MuJoCo's forward stages at the RK4
+    stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.
+    """
+    mj = model.mj
+    bound = BoundData(mj, mujoco.MjData(mj))
+    c = model.params.lumped()
+    gear = model.torque_per_ctrl
+    forward = external(bound.forward, bound.read())
+    accelerate = external(bound.accelerate, [0.0] * 2)
+    step_mujoco = external(bound.step, [0.0] * 4)
+
+    def terms(x):
+        """(M, h + phi) at x: x written into data, its position and velocity stages run."""
+        qpos, qvel = paper_to_mujoco(x)
+        M, b = bound.split(forward(*qpos, *qvel))
+        return Vec(map(Vec, M)), Vec(b)
+
+    def accelerations(tau):
+        """qacc by MuJoCo's acceleration stages at the state in data, under elbow torque tau."""
+        return accelerate(tau / gear)
+
+    def sample(x, mode, k, tally):
+        """Sample k at x: the mode, the torque applied from it, the energy, the new tally."""
+        M, b = terms(x)
+        mode = controllers.next_mode(mode, x, law, gains, nominal)
+        tau = controllers.torque(M, b, x, mode, law, gains, nominal)
+        energy = analytic.total_energy(c, x)
+        return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule)
+
+    def derivative(x, tau):
+        """x' at x (its stages run in data) under elbow torque tau."""
+        return TRACE.concatenate([x[..., 2:], accelerations(tau)], -1)
+
+    def continuous_step(x, mode, tau):
+        """One RK4 step from x, the torque re-evaluated at each stage; tau: that at x."""
+        k = derivative(x, tau)
+        total = STAGE_WEIGHT[0] * k
+        for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
+            xs = x + offset * dt * k
+            M, b = terms(xs)
+            k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal))
+            total = total + weight * k
+        return x + (dt / 6.0) * total
+
+    def zoh_step(x, mode, tau):
+        """One mj_step (MuJoCo's RK4) from x, whose stages data holds, with tau held."""
+        state = step_mujoco(tau / gear)
+        return mujoco_to_paper(state[..., :2], state[..., 2:])
+
+    step = continuous_step if law.feedback == "continuous" else zoh_step
+
+    def step_and_sample(x, mode, tau, k, tally):
+        """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k:
+        its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau and the tally."""
+        x = step(x, mode, tau)
+        mode, tau, energy, tally = sample(x, mode, k, tally)
+        return (*x, tau, mode, energy), x, mode, tau, tally
+
+    x = np.asarray(x0, dtype=float).tolist()
+    mode = controllers.initial_mode(law)
+    start = metrics.start(np.asarray(x), np.int32(mode))
+    tally = as_numbers(start)
+    first_sample = scalar_program(lambda x, tally: sample(x, mode, 0, tally), x, tally)
+
+    def advance_in(mode):
+        """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
+        return scalar_program(lambda x, tau, k, tally: step_and_sample(x, mode, tau, k, tally), x, 0.0, 1, tally)
+
+    advance = {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
+    saved = (mj.opt.timestep, mj.opt.integrator)
+    mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
+    try:
+        mode, tau, energy, tally = first_sample(x, tally)
+        samples = [*x, tau, mode, energy]  # flat numbers: nothing for the garbage collector to trace
+        for k in range(1, n_steps + 1):
+            if tally[DIVERGED]:
+                break
+            sample, x, mode, tau, tally = advance[mode](x, tau, k, tally)
+            samples += sample
+    finally:
+        mj.opt.timestep, mj.opt.integrator = saved
+    tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
+    verdict = metrics.finish(tally, n_steps, dt, rule)
+    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)))
+
+
+DIVERGED = metrics.Tally._fields.index("diverged")
+
+
+def as_numbers(tree):
+    """Every leaf of a pytree as Python numbers (an array as nested lists)."""
+    return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
+
+
+def sampled_arrays(samples: list, n: int):
+    """x (n, 4), tau, mode, energy (n,) from a loop's samples (x, tau, mode, energy of each, one
+    after another); those missing after a divergence are NaN, in the last mode."""
+    rows = np.full((n, 7), np.nan)
+    got = np.reshape(samples, (-1, 7))
+    rows[:len(got)] = got
+    rows[len(got):, 5] = got[-1, 5]
+    return (np.ascontiguousarray(rows[:, :4]), rows[:, 4].copy(), rows[:, 5].astype(np.int32), rows[:, 6].copy())

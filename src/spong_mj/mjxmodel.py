@@ -1,0 +1,80 @@
+"""The Acrobot model on MJX: the JAX implementation of MuJoCo, and M and the bias forces from it."""
+
+from __future__ import annotations
+
+import mujoco
+
+from spong_mj.coords import paper_to_mujoco
+from spong_mj.model import AcrobotModel
+
+
+
+def import_mjx():
+    """mujoco.mjx, imported quietly: without the optional Warp backend, MJX 3.17
+    prints 'Failed to import warp' to stdout, which would corrupt --json output."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
+def physics_only(model: AcrobotModel) -> mujoco.MjModel:
+    """The model without geoms, sites, cameras and lights: the same dynamics (explicit
+    inertials), with nothing for kinematics to place that the controller never reads."""
+    try:
+        spec = mujoco.MjSpec.from_string(model.xml)
+        for element in (*spec.geoms, *spec.sites, *spec.cameras, *spec.lights):
+            spec.delete(element)
+        return spec.compile()
+    except ValueError:  # e.g. assets referenced by relative paths: keep the full model
+        return model.mj
+
+
+def put_mjx(model: AcrobotModel, dtype=None, strip: bool = True):
+    """The MJX model (JAX implementation), floating-point leaves cast to dtype if given.
+
+    strip: build it from `physics_only(model)` (same M and bias, less kinematics work).  It lives on
+    this process's first device (under jax.distributed, JAX's default device may be another host's).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    mjx = import_mjx()
+    mx = mjx.put_model(physics_only(model) if strip else model.mj, impl="jax", device=jax.local_devices()[0])
+    if dtype is not None:
+        dtype = jnp.dtype(dtype)
+        mx = jax.tree_util.tree_map(
+            lambda a: a.astype(dtype) if isinstance(a, jax.Array) and jnp.issubdtype(a.dtype, jnp.floating) else a,
+            mx,
+        )
+    return mx
+
+
+def mjx_mass_and_bias(mx, dx):
+    """(M, h + phi) from an mjx.Data after fwd_position/fwd_velocity (or forward)."""
+    mjx = import_mjx()
+    return mjx.full_m(mx, dx), dx.qfrc_bias - dx.qfrc_passive
+
+
+def mjx_terms(mx, dx, x, with_passive: bool = True):
+    """(M, h + phi) of MJX at x (paper coordinates), computing only what they need.
+
+    Runs kinematics, com_pos, crb (M), com_vel, passive and rne (bias): the
+    stages of fwd_position/fwd_velocity less collision, constraints, camera,
+    tendon and factorization work.  with_passive=False skips the passive stage
+    (valid when the model has no damping, stiffness or fluid forces).
+    """
+    mjx = import_mjx()
+    qpos, qvel = paper_to_mujoco(x)
+    dx = dx.replace(qpos=qpos.astype(dx.qpos.dtype), qvel=qvel.astype(dx.qvel.dtype))
+    dx = mjx.kinematics(mx, dx)
+    dx = mjx.com_pos(mx, dx)
+    dx = mjx.crb(mx, dx)
+    dx = mjx.com_vel(mx, dx)
+    if with_passive:
+        dx = mjx.passive(mx, dx)
+    dx = mjx.rne(mx, dx)
+    bias_forces = dx.qfrc_bias - dx.qfrc_passive if with_passive else dx.qfrc_bias
+    return mjx.full_m(mx, dx), bias_forces
