@@ -1,11 +1,9 @@
-"""Robustness ranking: gain sets ranked by the share of perturbed plants they capture (`python -m spong_mj.robustness`).
+"""Robustness ranking: gain sets ranked by the share of perturbed plants they capture.
 
-Every candidate runs against the same set of plants (the controller keeps the
-nominal model, the simulated plant's parameters differ: --vary, --plant-set),
-with optional observation noise, delay and torque limit.  Candidates: the
-paper's Sigma1 gains (16, 8) and (20, 8), the documented defaults of Sigma1,
-Sigma2 and energy shaping, and the most robust cell of a robustness map
-(`--map`, written by `python -m spong_mj.sweep --vary ...`).
+`rank(model, plants, ...)` runs every candidate (the paper's Sigma1 gains, the
+documented defaults, the most robust cell of a robustness map, and laws of the
+caller's own) against the same plants, the controller keeping the nominal model.
+The command line is `python -m spong_mj.robustness` (spong_mj.cli.robustness).
 """
 
 from __future__ import annotations

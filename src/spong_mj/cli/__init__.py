@@ -281,6 +281,13 @@ def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
 
 # --- JAX's persistent compilation cache --------------------------------------------------------
 
+def add_batch_args(parser: argparse.ArgumentParser) -> None:
+    """--engine and --dtype of the batched studies (basin, robustness) and the compile-cache switch."""
+    parser.add_argument("--engine", choices=("mjx", "analytic"), default="mjx", help="default mjx")
+    parser.add_argument("--dtype", choices=("float32", "float64"), default="float32", help="default float32")
+    add_compile_cache_args(parser)
+
+
 def add_compile_cache_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile-cache", action="store_true", default=None,
                         help="don't use JAX's persistent compilation cache (default: on, in $SPONG_MJ_COMPILE_CACHE"

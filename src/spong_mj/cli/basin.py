@@ -15,7 +15,7 @@ from typing import Sequence
 from spong_mj.basin import STATE_NAMES
 from spong_mj.cli import (
     Parser,
-    add_compile_cache_args,
+    add_batch_args,
     add_model_args,
     load_model_from_args,
     nonnegative_float,
@@ -95,11 +95,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="also map Sigma1's capture rate over these capture levels (LO:HI:N or a list A,B,C)")
     parser.add_argument("--rho-sweep-grid", default="8:48:11,2:14:13", metavar="KP,KD",
                         help="kp and kd axes of that map (default 8:48:11,2:14:13)")
-    parser.add_argument("--engine", choices=("mjx", "analytic"), default="mjx")
-    parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--out", default="sweeps/basin.npz", help="result file (default sweeps/basin.npz); PNGs beside it")
     add_model_args(parser)
-    add_compile_cache_args(parser)
+    add_batch_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
     box = parse_box(args.box)

@@ -16,7 +16,7 @@ from typing import Sequence
 
 from spong_mj.cli import (
     Parser,
-    add_compile_cache_args,
+    add_batch_args,
     add_model_args,
     load_model_from_args,
     nonnegative_float,
@@ -52,11 +52,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="a gain of --controller's law (repeatable; default: the law's documented values)")
     parser.add_argument("--duration", type=positive_float, default=20.0,
                         help="seconds per rollout of --controller's candidate (default 20)")
-    parser.add_argument("--engine", choices=("mjx", "analytic"), default="mjx")
-    parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     parser.add_argument("--out", default="sweeps/robustness.json", help="JSON report (default sweeps/robustness.json)")
     add_model_args(parser)
-    add_compile_cache_args(parser)
+    add_batch_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
     from spong_mj.results import check_writable, provenance
