@@ -3,9 +3,9 @@
     python bench/latency.py [--drake-python /path/to/python-with-drake] [--out bench/results/latency_cpu.json]
 
 Runs, each in a fresh process: `validate`, `simulate` (one 20 s Sigma1 rollout, kp = 40, kd = 8, on MuJoCo C),
-`render` (a 4 s video), `sweep --verify 20` on a small map, and the default map (`make map`'s sweep),
-twice each: the first run with an empty JAX compilation cache, the second with the cache the first
-filled.  Also times one 20 s Sigma1 rollout inside one process (MuJoCo C loop only, continuous and
+`render` (a 4 s video), the default map (`make map`'s sweep; the second run recomputes it, --force) and
+`sweep --verify 20` on it (the map reused, 20 cells re-simulated), twice each: the first run with an
+empty JAX compilation cache, the second with the cache the first filled.  Also times one 20 s Sigma1 rollout inside one process (MuJoCo C loop only, continuous and
 zoh feedback) and, where an interpreter with `drake` is given (an optional benchmark dependency),
 Drake's rollout of the same closed loop (bench/drake_rollout.py) in the same run.  Prints a table and
 writes JSON.  Figures are for the machine it runs on; nothing here is a test.
@@ -29,9 +29,10 @@ COMMANDS = {
     "simulate (20 s Sigma1)": ["-m", "spong_mj.simulate", "--controller", "pfl1", "--kp", "40", "--kd", "8",
                                "--duration", "20"],
     "render (4 s video)": ["-m", "spong_mj.render", "--controller", "pfl1", "--duration", "4", "--out", "{tmp}/v.mp4"],
-    "sweep --verify 20": ["-m", "spong_mj.sweep", "--kp", "10:48:8", "--kd", "2:14:8", "--engine", "analytic",
-                          "--verify", "20", "--no-progress", "--out", "{tmp}/verify.npz"],
-    "default map (make map)": ["-m", "spong_mj.sweep", "--no-progress", "--out", "{tmp}/default_pfl1.npz"],
+    "default map (make map)": ["-m", "spong_mj.sweep", "--no-progress", "--force", "--out", "{tmp}/default_pfl1.npz"],
+    # after the default map: its file is reused (same configuration), 20 of its cells re-simulated on MuJoCo C
+    "sweep --verify 20 (default map)": ["-m", "spong_mj.sweep", "--verify", "20", "--no-progress",
+                                        "--out", "{tmp}/default_pfl1.npz"],
 }
 
 
@@ -74,13 +75,16 @@ def main() -> None:
     args = parser.parse_args()
     names = [n for n in COMMANDS if not args.only or any(o.strip() in n for o in args.only.split(","))]
     rows = {}
+    previous = Path(args.out)
+    if previous.exists():  # keep the figures of commands not run this time
+        rows = json.loads(previous.read_text()).get("commands", {})
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(Path(tmp) / "jax-cache")}
         env.pop("JAX_ENABLE_X64", None)
         for name in names:
             first = timed(COMMANDS[name], env, tmp)
             second = timed(COMMANDS[name], env, tmp)
-            rows[name] = {"first_s": first, "second_s": second}
+            rows[name] = {"first_s": first, "second_s": second, "measured": time.strftime("%Y-%m-%d %H:%M")}
             print(f"{name:26s} first {first:7.2f} s   second {second:7.2f} s", flush=True)
     loop = in_process_rollouts()
     print(f"one 20 s Sigma1 rollout on MuJoCo C (in-process): continuous {loop['continuous']:.3f} s,"
