@@ -28,6 +28,7 @@ import numpy as np
 def environment(devices: int) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "XLA_FLAGS")}
     env["SPONG_MJ_COMPILE_CACHE"] = "off"
+    env["SPONG_MJ_HOST_DEVICES"] = "off"  # the device count is what this bench sets
     if devices > 1:
         env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
     return env
@@ -72,7 +73,7 @@ def main() -> None:
                          "compile_s": timing["compile_s"], "run_s": timing["run_s"]})
             print(f"{devices} device(s) x {processes} process(es): wall {wall:6.1f} s (process 0: compile"
                   f" {timing['compile_s']:.1f} s, stepping {timing['run_s']:.1f} s)", flush=True)
-    same = all(np.array_equal(m[k].values, maps[0][k].values) for m in maps for k in maps[0].data_vars)
+    same = all(np.array_equal(m[k].values, maps[0][k].values, equal_nan=True) for m in maps for k in maps[0].data_vars)
     print(f"all maps identical: {same}")
     result = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
               "sweep_args": extra, "rows": rows, "identical": same}

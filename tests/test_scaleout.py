@@ -18,8 +18,9 @@ TINY = ["--kp", "20:44:3", "--kd", "5:11:5", "--duration", "1", "--window", "0.5
 
 
 def env_without_x64(**extra):
+    """The environment of a plain command: no x64, one CPU device unless XLA_FLAGS says otherwise."""
     env = {k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "XLA_FLAGS")}
-    return {**env, **extra}
+    return {**env, "SPONG_MJ_HOST_DEVICES": "off", **extra}
 
 
 def sweep(args, **kw):
@@ -40,7 +41,18 @@ def one_device(tmp_path_factory):
     out = tmp_path_factory.mktemp("one") / "one.npz"
     proc = sweep([*TINY, "--chunk", "4", "--out", str(out)], env=env_without_x64())
     assert proc.returncode == 0, proc.stderr
+    assert sm.open_map(out).attrs["device"]["count"] == 1
     return out
+
+
+def test_the_commands_split_the_cpu_into_devices(one_device, tmp_path):
+    """By default a command runs on 2 x cores CPU devices (cli.use_host_devices), with the same map."""
+    out = tmp_path / "default.npz"
+    env = {k: v for k, v in env_without_x64().items() if k != "SPONG_MJ_HOST_DEVICES"}
+    proc = sweep([*TINY, "--out", str(out)], env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert sm.open_map(out).attrs["device"]["count"] == min(16, 2 * os.cpu_count())
+    assert_same_map(out, one_device)
 
 
 @pytest.mark.parametrize("n", [2, 4])

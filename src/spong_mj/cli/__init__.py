@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 from typing import Callable, Sequence
 
@@ -41,8 +42,22 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def use_host_devices(environ=os.environ) -> None:
+    """Split the CPU into 2 x cores JAX devices (XLA_FLAGS) before JAX starts, unless the user set a count
+    or SPONG_MJ_HOST_DEVICES=off: one CPU device runs a batch on about one core, while several devices
+    run their shares at once (the default map on 2 cores: 83 s on 1 device, 39 s on 4; every array the
+    same, tests/test_scaleout.py).  GPUs are unaffected: this sets only the host platform's count."""
+    flags = environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags or environ.get("SPONG_MJ_HOST_DEVICES", "") == "off":
+        return
+    count = min(16, 2 * (os.cpu_count() or 1))
+    environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+
+
 def run(prog: str, main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
-    """Run a CLI main: InputError -> 'prog: error: ...' and exit 2; Ctrl-C -> exit 130."""
+    """Run a CLI main (the entry point's set-up: CPU devices, see use_host_devices): InputError ->
+    'prog: error: ...' and exit 2; Ctrl-C -> exit 130."""
+    use_host_devices()
     try:
         return int(main(argv) or 0)
     except InputError as exc:
