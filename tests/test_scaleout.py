@@ -147,3 +147,23 @@ def test_bad_distributed_input(tmp_path):
     first = procs[0].communicate(timeout=300)
     assert other.returncode == 2 and "different map configurations" in other.stderr
     assert procs[0].returncode == 2 and "different map configurations" in first[1]
+
+
+def test_a_store_resumes_only_on_the_same_device_layout(tmp_path):
+    """A device's batch size can change float32 results in the last bits, so an interrupted map's chunks
+    are not mixed with chunks computed on another number of devices: the resume is refused."""
+    out = tmp_path / "m.npz"
+
+    def interrupt(done, total, _):
+        if done:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sm.gain_map("pfl1", kp=np.linspace(20, 44, 3), kd=np.linspace(5, 11, 5), duration=1.0, window=0.5,
+                    engine="analytic", chunk=2, checkpoint=str(out) + ".partial", progress=interrupt)
+    assert list((tmp_path / "m.npz.partial").glob("chunk_*.npz"))
+    env = env_without_x64(XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    proc = sweep([*TINY, "--chunk", "2", "--out", str(out)], env=env)
+    assert proc.returncode == 2 and "or number of devices" in proc.stderr, proc.stderr
+    proc = sweep([*TINY, "--chunk", "2", "--out", str(out)], env=env_without_x64())  # the same layout: resumes
+    assert proc.returncode == 0 and "resuming: " in proc.stdout, proc.stderr

@@ -116,8 +116,10 @@ def test_resume_after_kill_gives_identical_result(tmp_path):
     full = tmp_path / "full.npz"
     assert main([*args, "--out", str(full)]) == 0
     killed = tmp_path / "killed.npz"
+    # one CPU device, as this process has (the store refuses a resume on another device layout)
     proc = subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *args, "--out", str(killed)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "SPONG_MJ_HOST_DEVICES": "off"})
     partial = tmp_path / "killed.npz.partial"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 3:

@@ -51,8 +51,8 @@ class ChunkStore:
             old = None
         if old != self.manifest:
             raise InputError(
-                f"{self.folder} holds an interrupted sweep of a different configuration (or chunk size);"
-                " rerun that command to finish it, or delete the folder"
+                f"{self.folder} holds an interrupted sweep of a different configuration (or chunk size, or number"
+                " of devices); rerun that command on the same machine to finish it, or delete the folder"
             )
         done = set()
         for p in sorted(self.folder.glob("chunk_*.npz")):

@@ -182,8 +182,10 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     chunk = config.chunk or default_chunk(n_cells, devices[0].platform, len(devices), runner.kernel)
     chunk = runner.pad(min(chunk, n_cells))
     n_chunks = -(-n_cells // chunk)
+    # the devices per process fix each device's batch, whose size can change float32 results in the last
+    # bits (XLA vectorizes by it): a store resumes only with the same layout
     manifest = {"fingerprint": config.fingerprint(), "physics_sha256": plant_model.physics_sha256, "n_cells": n_cells,
-                "chunk": chunk}
+                "chunk": chunk, "devices_per_process": len(devices)}
     index, n_processes = distributed.process()
     distributed.agree(config.fingerprint())
     if n_processes > 1 and checkpoint is None:
