@@ -32,7 +32,7 @@ def config_from_mapping(values: dict[str, Any], source: str):
     """A SweepConfig from option values as text or TOML values (LO:HI:N axes, 'pi' arithmetic,
     NAME=VALUE, NAME=±PCT:N), refusing unknown keys."""
     from spong_mj.mapconfig import FIELD_NAMES, sweep_config
-    from spong_mj.laws import builtin_numbers, resolve_law
+    from spong_mj.laws import builtin_numbers, describe_parameters, resolve_law
 
     values = {k.replace("-", "_"): v for k, v in values.items()}
     law = resolve_law(str(values.get("controller", "pfl1")))
@@ -40,8 +40,9 @@ def config_from_mapping(values: dict[str, Any], source: str):
     option_keys = {"reference"} | {o.name for o in law.options}
     unknown = sorted(set(values) - set(FIELD_NAMES) - gain_keys - option_keys)
     if unknown:
-        allowed = ", ".join(FIELD_NAMES + tuple(sorted(gain_keys)) + tuple(sorted(option_keys)))
-        raise InputError(f"{source}: unknown key {unknown[0]!r}; allowed: {allowed}")
+        allowed = ", ".join(FIELD_NAMES + tuple(sorted((gain_keys | option_keys) - set(FIELD_NAMES))))
+        raise InputError(f"{source}: unknown key {unknown[0]!r} (not a gain of {law.name}: {describe_parameters(law)});"
+                         f" allowed: {allowed}")
     kw: dict[str, Any] = {}
     for key, v in values.items():
         if key in gain_keys:
@@ -294,7 +295,8 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
 
     from spong_mj import distributed
 
-    lead, n_processes = distributed.process()[0] == 0, distributed.process()[1]
+    index, n_processes = distributed.process()
+    lead = index == 0
     out = check_writable(out, (".npz", ".nc"))
     ds = existing_map(out, config, force)
     progress = progress and lead
@@ -316,7 +318,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
             raise
         close()
         if ds is None:  # a process other than process 0: its share is in the checkpoint folder
-            print(f"process {distributed.process()[0]} of {n_processes}: its chunks are done; process 0 writes {out}")
+            print(f"process {index} of {n_processes}: its chunks are done; process 0 writes {out}")
             return 0
     if verify_n:
         n = min(verify_n, ds["captured"].size)
