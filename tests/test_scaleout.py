@@ -108,20 +108,21 @@ def test_several_processes_on_mjx(tmp_path):
 def test_a_killed_process_is_resumed_by_a_rerun(one_device, tmp_path):
     out = tmp_path / "killed.npz"
     partial = tmp_path / "killed.npz.partial"
-    procs = start_processes(2, out, extra=["--heartbeat-timeout", "5", "--dt", "0.0005"])
+    slow = ["--duration", "20", "--dt", "0.0005"]  # chunks slow enough that a kill leaves some undone
+    procs = start_processes(2, out, extra=["--heartbeat-timeout", "5", *slow])
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 2:
+    while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 1:
         time.sleep(0.05)
     procs[1].send_signal(signal.SIGKILL)
     procs[0].communicate(timeout=120)  # the coordination service ends process 0 too (heartbeat timeout)
     assert procs[0].returncode != 0 and not out.exists()
     done_before = len(list(partial.glob("chunk_*.npz")))
     assert 0 < done_before < 8
-    procs = start_processes(2, out, extra=["--dt", "0.0005"])
+    procs = start_processes(2, out, extra=slow)
     results = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
     ref = tmp_path / "ref.npz"
-    proc = sweep([*TINY, "--dt", "0.0005", "--chunk", "2", "--out", str(ref)], env=env_without_x64())
+    proc = sweep([*TINY, *slow, "--chunk", "2", "--out", str(ref)], env=env_without_x64())
     assert proc.returncode == 0, proc.stderr
     assert_same_map(out, ref)
     assert sm.open_map(out).attrs["timing"]["resumed_chunks"] == done_before
