@@ -20,3 +20,11 @@ BANG_BANG = Law(
 )
 
 NOT_A_LAW = 42
+
+
+def passive_torque(M, b, x, gains, nominal):
+    return 0.0 * x[..., 0]
+
+
+PASSIVE = Law(name="passive", title="no torque (a law that never swings up)", torque=passive_torque,
+              gains=(Gain("k", 1.0, "unused [1]"),))

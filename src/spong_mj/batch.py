@@ -22,6 +22,8 @@ import mujoco
 import numpy as np
 
 from spong_mj.controllers import ControllerConfig, compile_controller, with_values
+from spong_mj.disturb import NO_DISTURBANCE, VALUE_DEFAULTS, DisturbanceSpec, Disturbances
+from spong_mj.leaderboard import Costs, CostSpec
 from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
@@ -80,9 +82,16 @@ class CellSpec:
     plant: tuple[str, ...] = ()
     x0: bool = False
     seed: bool = False
+    disturb: tuple[str, ...] = ()  # disturbance values (spong_mj.disturb.VALUE_DEFAULTS)
 
     def names(self) -> tuple[str, ...]:
-        return self.gains + self.plant + (("x0",) if self.x0 else ()) + (("seed",) if self.seed else ())
+        return (self.gains + self.plant + (("x0",) if self.x0 else ()) + (("seed",) if self.seed else ())
+                + self.disturb)
+
+
+def input_dtype(name: str, dtype):
+    """The dtype a cell input travels in: the seed uint32, a delay in steps int32, the rest `dtype`."""
+    return jnp.uint32 if name == "seed" else jnp.int32 if name == "delay" else dtype
 
 
 class BatchRunner:
@@ -96,7 +105,8 @@ class BatchRunner:
         self, model: AcrobotModel, config: ControllerConfig, cells: CellSpec, *, duration: float, dt: float = 1e-3,
         x0=None, engine: str = "mjx", dtype="float32", rule: SuccessRule = SuccessRule(),
         noise_sigma: float = 0.0, delay: int = 0, unroll: int = 1, controller_params: AcrobotParams | None = None,
-        kernel: str = "auto",
+        kernel: str = "auto", disturbances: Disturbances | None = None, disturbance: DisturbanceSpec = NO_DISTURBANCE,
+        costs: CostSpec | None = None,
     ):
         mappable = config.law.number_names() + ("rho",)
         for name in cells.gains:
@@ -114,11 +124,20 @@ class BatchRunner:
             raise InputError("--obs-noise and --delay model a sampled controller: use --feedback zoh")
         if delay < 0 or not math.isfinite(noise_sigma) or noise_sigma < 0:
             raise InputError(f"delay must be >= 0 steps and noise sigma >= 0, got {delay}, {noise_sigma}")
+        for name in cells.disturb:
+            if name not in VALUE_DEFAULTS:
+                raise InputError(f"cannot map disturbance {name!r}; allowed: {', '.join(VALUE_DEFAULTS)}")
+        base = (disturbances or Disturbances()).values(dt)
+        disturbance = disturbance.union((disturbances or Disturbances()).spec(dt))
+        if disturbance.sampled and config.feedback != "zoh":
+            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
+                             " controller: use feedback 'zoh'")
         self.dtype = check_dtype(dtype)
         self.cells = cells
         self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)
         self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
                                     fused=config.law.supports("fused"))
+        self.costs = costs
         self.n_steps = steps_for(duration, dt)
         self.dt = dt
         nominal_params = controller_params or model.params
@@ -134,19 +153,25 @@ class BatchRunner:
         n_steps = self.n_steps
         dtype = self.dtype
         if self.kernel == "pallas":  # constants of the kernel as Python numbers
-            base_gains, nominal, plant, controller_plant = python_numbers((base_gains, nominal, plant, controller_plant))
+            base_gains, nominal, plant, controller_plant, base = python_numbers(
+                (base_gains, nominal, plant, controller_plant, base))
+        else:
+            base = cast_floats(base, self.dtype)
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
 
         def cell(values: dict) -> Verdict:
             g = with_values(base_gains, {k: values[k] for k in cells.gains})
             p = plant_with_params(plant, model, {k: values[k] for k in cells.plant}, dtype) if cells.plant else plant
-            key = jax.random.PRNGKey(values["seed"]) if cells.seed else (jax.random.PRNGKey(0) if sensing.noisy else None)
+            key = (jax.random.PRNGKey(values["seed"] if cells.seed else 0)) if sensing.noisy else None
             # one cell under vmap (scalars), a block of cells in the fused kernel
             shape = next((jnp.shape(v) for k, v in values.items() if k != "x0"), ())
             start = values["x0"] if cells.x0 else Vec(jnp.full(shape, v, dtype) for v in x0_fixed)
-            verdict, _ = rollout(eng, law, rule, n_steps, dt, False, p, g, nominal, start, sensing=sensing,
-                                 noise_sigma=sigma, key=key, controller_plant=controller_plant, unroll=unroll)
-            return verdict
+            dv = base._replace(**{k: values[k] for k in cells.disturb},
+                               **({"seed": values["seed"]} if cells.seed else {}))
+            out = rollout(eng, law, rule, n_steps, dt, False, p, g, nominal, start, sensing=sensing,
+                          noise_sigma=sigma, key=key, controller_plant=controller_plant, unroll=unroll,
+                          disturbance=disturbance, dvalues=dv, costs=costs)
+            return out[0] if costs is None else Verdict(*out[0]) + tuple(out[2])
 
         self.cell = cell  # values -> Verdict: one cell under vmap, a block of cells in the fused kernel
         mesh = jax.sharding.Mesh(np.asarray(self.devices), ("cells",))
@@ -181,15 +206,14 @@ class BatchRunner:
             a = np.asarray(inputs[name])
             if padded > size:
                 a = np.concatenate([a, np.repeat(a[-1:], padded - size, axis=0)])
-            dtype = jnp.uint32 if name == "seed" else self.dtype
-            out[name] = jax.device_put(jnp.asarray(a, dtype), self._sharding)
+            out[name] = jax.device_put(jnp.asarray(a, input_dtype(name, self.dtype)), self._sharding)
         return out
 
     def compile(self, size: int):
         """Compile for batches of `size` cells (returns the compiled executable)."""
         names = self.cells.names()
         shapes = {n: jax.ShapeDtypeStruct((self.pad(size), 4) if n == "x0" else (self.pad(size),),
-                                          jnp.uint32 if n == "seed" else self.dtype, sharding=self._sharding)
+                                          input_dtype(n, self.dtype), sharding=self._sharding)
                   for n in names}
         return self._fn.lower(shapes).compile()
 
@@ -197,8 +221,9 @@ class BatchRunner:
         names = self.cells.names()
         size = len(np.asarray(inputs[names[0]])) if names else 1
         fn = compiled or self._fn
-        verdict = fn(self.device_inputs(inputs))
-        return {k: np.asarray(v)[:size] for k, v in verdict._asdict().items()}
+        out = fn(self.device_inputs(inputs))
+        names = Verdict._fields + (Costs._fields if self.costs is not None else ())
+        return {k: np.asarray(v)[:size] for k, v in zip(names, out)}
 
 
 KERNELS = ("auto", "xla", "pallas")
@@ -212,11 +237,12 @@ def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_s
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
     unsupported = [why for why, bad in (("the mjx engine", engine != "analytic"), ("a mapped x0", cells.x0),
-                                        ("observation noise", noise_sigma > 0 or cells.seed), ("a delay", delay > 0),
+                                        ("--obs-noise", noise_sigma > 0), ("--delay", delay > 0),
                                         ("a law without a fused path", not fused))
                    if bad]
     if kernel == "pallas" and unsupported:
-        raise InputError(f"the pallas kernel runs the analytic engine without sensing; not with {', '.join(unsupported)}")
+        raise InputError(f"the pallas kernel runs the analytic engine (with spong_mj.disturb disturbances); not with"
+                         f" {', '.join(unsupported)}")
     if kernel == "auto":
         return "pallas" if platform == "gpu" and not unsupported else "xla"
     return kernel

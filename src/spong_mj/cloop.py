@@ -11,8 +11,10 @@ import jax
 import mujoco
 import numpy as np
 
-from spong_mj import analytic, controllers, metrics
+from spong_mj import analytic, controllers, disturb, metrics
 from spong_mj.controllers import Gains, Loop, Nominal
+from spong_mj.disturb import Disturbances
+from spong_mj.errors import InputError
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel, BoundData
@@ -23,7 +25,7 @@ from spong_mj.xp import Vec
 
 def simulate_mujoco(
     model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
-    rule: SuccessRule,
+    rule: SuccessRule, disturbances: Disturbances | None = None,
 ):
     """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
 
@@ -82,7 +84,6 @@ def simulate_mujoco(
         return mujoco_to_paper(state[..., :2], state[..., 2:])
 
     step = continuous_step if law.feedback == "continuous" else zoh_step
-
     def step_and_sample(x, mode, tau, k, tally):
         """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k:
         its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau and the tally."""
@@ -90,14 +91,64 @@ def simulate_mujoco(
         mode, tau, energy, tally = sample(x, mode, k, tally)
         return (*x, tau, mode, energy), x, mode, tau, tally
 
+    dist = disturbances if disturbances is not None and disturbances.active else None
+    if dist is not None:
+        spec, dv = dist.spec(dt), dist.values(dt)
+        if spec.sampled and law.feedback != "zoh":
+            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
+                             " controller: use feedback 'zoh'")
+        drive = disturbance_drive(spec, dv, n_steps, dt)
+
+        def disturbed_derivative(x, M, b, tau, external):
+            M, b = disturb.disturbed_terms(spec, dv, M, b, x, external)
+            return TRACE.concatenate([x[..., 2:], analytic.accelerations(M, b, tau)], -1)
+
+        def step(x, mode, tau, external):
+            """One RK4 step from x under the disturbed dynamics, tau held (zoh) or re-evaluated."""
+            M, b = terms(x)
+            k = disturbed_derivative(x, M, b, tau, external)
+            total = STAGE_WEIGHT[0] * k
+            for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
+                xs = x + offset * dt * k
+                M, b = terms(xs)
+                tau_s = tau if law.feedback == "zoh" else controllers.torque(M, b, xs, mode, law, gains, nominal)
+                k = disturbed_derivative(xs, M, b, tau_s, external)
+                total = total + weight * k
+            return x + (dt / 6.0) * total
+
+        def sample(x, mode, k, tally, y_old=None, tau_prev=0.0, z=None):
+            """Sample k: the controller at the sensed state (delayed: y_old; plus noise), the actuator."""
+            y = x if spec.max_delay == 0 else Vec(y_old)
+            if spec.sensor_noise:
+                y = y + Vec(disturb.sensor_noise(dv, z))
+            M, b = terms(y)
+            mode = controllers.next_mode(mode, y, law, gains, nominal)
+            tau = controllers.torque(M, b, y, mode, law, gains, nominal)
+            if spec.actuator:
+                tau = disturb.actuate(dv, tau, tau_prev, z, gains.torque_lo, gains.torque_hi)
+            energy = analytic.total_energy(c, x)
+            return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule)
+
+        def step_and_sample(x, mode, tau, k, tally, external, y_old, z):
+            x = step(x, mode, tau, external)
+            mode, tau, energy, tally = sample(x, mode, k, tally, y_old, tau + tuple(external)[1], z)
+            return (*x, tau, mode, energy), x, mode, tau, tally
+
     x = np.asarray(x0, dtype=float).tolist()
     mode = controllers.initial_mode(law)
     start = metrics.start(np.asarray(x), np.int32(mode))
     tally = as_numbers(start)
-    first_sample = scalar_program(lambda x, tally: sample(x, mode, 0, tally), x, tally)
+    if dist is None:
+        first_sample = scalar_program(lambda x, tally: sample(x, mode, 0, tally), x, tally)
+    else:
+        first = scalar_program(lambda x, tally, z: sample(x, mode, 0, tally, x, 0.0, z), x, tally, [0.0] * 5)
+        first_sample = lambda x, tally: first(x, tally, drive[0][2:])  # noqa: E731
 
     def advance_in(mode):
         """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
+        if dist is not None:
+            return scalar_program(lambda x, tau, k, tally, ext, y_old, z: step_and_sample(
+                x, mode, tau, k, tally, ext, y_old, z), x, 0.0, 1, tally, [0.0] * 2, x, [0.0] * 5)
         return scalar_program(lambda x, tau, k, tally: step_and_sample(x, mode, tau, k, tally), x, 0.0, 1, tally)
 
     advance = {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
@@ -106,10 +157,17 @@ def simulate_mujoco(
     try:
         mode, tau, energy, tally = first_sample(x, tally)
         samples = [*x, tau, mode, energy]  # flat numbers: nothing for the garbage collector to trace
+        states = [x]
+        delay = 0 if dist is None else spec.max_delay
         for k in range(1, n_steps + 1):
             if tally[DIVERGED]:
                 break
-            sample, x, mode, tau, tally = advance[mode](x, tau, k, tally)
+            if dist is None:
+                sample, x, mode, tau, tally = advance[mode](x, tau, k, tally)
+            else:
+                y_old = states[max(k - delay, 0)] if delay else x
+                sample, x, mode, tau, tally = advance[mode](x, tau, k, tally, drive[k - 1][:2], y_old, drive[k][2:])
+                states.append(x)
             samples += sample
     finally:
         mj.opt.timestep, mj.opt.integrator = saved
@@ -119,6 +177,20 @@ def simulate_mujoco(
 
 
 DIVERGED = metrics.Tally._fields.index("diverged")
+
+
+def disturbance_drive(spec, dv, n_steps: int, dt: float) -> list[list[float]]:
+    """Per step k = 0..n_steps: the pulses' (joint 1, joint 2) torques, then the five standard normals
+    (`disturb.standard_normals`), drawn with NumPy from the cell's seed as the JAX engines draw them."""
+    k = np.arange(n_steps + 1, dtype=np.uint32)
+    values = dv._replace(seed=np.uint32(dv.seed))
+    z = disturb.standard_normals(values, k, np.float64)
+    if spec.pulses:
+        params = disturb.pulse_parameters(spec.pulses, values, np.float64)
+        ext = disturb.pulse_torques(spec.pulses, params, values, k * dt)
+    else:
+        ext = (np.zeros(n_steps + 1),) * 2
+    return np.stack([*np.broadcast_arrays(*ext), *z], -1).tolist()
 
 
 def as_numbers(tree):

@@ -41,7 +41,7 @@ def python_numbers(tree):
 
 def fused_cells(cell: Callable[[dict], Verdict], inputs: Mapping[str, jax.Array], *, block: int = BLOCK,
                 interpret: bool = False) -> Verdict:
-    """Run `cell` (values -> Verdict, written for one cell) on blocks of `block` cells.
+    """Run `cell` (values -> Verdict or a tuple of outputs, written for one cell) on blocks of `block` cells.
 
     inputs: name -> (n,) arrays, n a multiple of block.  cell receives each value as
     a (block,) array and must return a Verdict of (block,) (or broadcastable) arrays.
@@ -74,4 +74,5 @@ def fused_cells(cell: Callable[[dict], Verdict], inputs: Mapping[str, jax.Array]
         in_specs=[spec] * len(names), out_specs=[spec] * len(out_dtypes), interpret=interpret,
         compiler_params=params, name="spong_mj_rollouts",
     )(*[inputs[k] for k in names])
-    return Verdict(*[o.astype(jnp.bool_) if s.dtype == jnp.bool_ else o for o, s in zip(outs, shapes)])
+    outs = [o.astype(jnp.bool_) if s.dtype == jnp.bool_ else o for o, s in zip(outs, shapes)]
+    return type(shapes)(*outs) if hasattr(shapes, "_fields") else tuple(outs)

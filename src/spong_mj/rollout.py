@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from spong_mj import analytic, controllers, metrics
+from spong_mj import analytic, controllers, disturb, leaderboard, metrics
 from spong_mj.controllers import (
     ControllerConfig,
     Gains,
@@ -36,6 +36,8 @@ from spong_mj.controllers import (
     Nominal,
     compile_controller,
 )
+from spong_mj.disturb import NO_DISTURBANCE, DisturbanceSpec, DisturbanceValues
+from spong_mj.leaderboard import CostSpec
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel, has_passive_forces
 from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
@@ -96,21 +98,27 @@ class Carry(NamedTuple):
     x: Vec
     mode: object
     tally: metrics.Tally
-    history: object  # (delay, 4) past states, oldest first; None without delay
+    history: object  # the last `delay` states (Vecs), oldest first; () without delay
+    tau_prev: object  # the torque applied at the previous step (torque response); None without
+    costs: object  # the leaderboard's running costs (`spong_mj.leaderboard`); None without
 
 
 def rollout(
     engine: Engine, law: Loop, rule: SuccessRule, n_steps: int, dt: float, record: bool,
     plant: Plant, gains: Gains, nominal: Nominal, x0,
     sensing: Sensing = Sensing(), noise_sigma=0.0, key=None, controller_plant: Plant | None = None,
-    unroll: int = 1,
+    unroll: int = 1, disturbance: DisturbanceSpec = NO_DISTURBANCE, dvalues: DisturbanceValues | None = None,
+    costs: "CostSpec | None" = None,
 ):
     """One closed-loop rollout of n_steps RK4 steps from x0 (paper coordinates).
 
     Returns (Verdict, trajectory), trajectory = (x, tau, mode, energy) per sample
-    k = 0..n_steps when `record`, else None.  Pure: jit/vmap it at the call site.
+    k = 0..n_steps when `record`, else None; with `costs` (a static
+    `spong_mj.leaderboard.CostSpec`) (Verdict, trajectory, Costs).  Pure: jit/vmap it at the call site.
     With sensing (delay/noise) the controller evaluates its torque once per step
     at the sensed state with `controller_plant`'s terms (default: the plant's).
+    disturbance (static) and dvalues: the `spong_mj.disturb` disturbances and their values;
+    the controller never sees the plant's disturbance forces.
     unroll: RK4 steps per iteration of the loop (lets XLA fuse several steps).
 
     x0: (4,) or a Vec of four components, each a scalar or an array of cells (the
@@ -126,26 +134,44 @@ def rollout(
     x0 = as_vec(x0)
     dtype = x0.dtype
     cell_shape = jnp.shape(tuple.__getitem__(x0, 0))
-    sensed = sensing.delay > 0 or sensing.noisy
+    dist, dv = disturbance, dvalues if dvalues is not None else DisturbanceValues()
+    sensed = sensing.delay > 0 or sensing.noisy or dist.sampled
     if sensed and law.feedback != "zoh":
-        raise ValueError("delay and observation noise model a sampled controller: use feedback 'zoh'")
+        raise ValueError("delay, measurement noise and the actuator's response model a sampled controller:"
+                         " use feedback 'zoh'")
     own_model = controller_plant is not None
     controller_model = controller_plant if own_model else plant
+    if sensing.delay and dist.max_delay:
+        raise ValueError("give the delay once: as sensing (steps) or as a disturbance")
+    n_history = max(sensing.delay, dist.max_delay)
+    pulses = disturb.pulse_parameters(dist.pulses, dv, dtype) if dist.pulses else None
 
-    def sensed_torque(x, mode_prev, k, history):
+    def delayed(x, history):
+        """The state `delay` steps ago (x0 before the run had as many) and the new history."""
+        if not n_history:
+            return x, history
+        if not dist.max_delay:  # the sensing delay: a static number of steps
+            y = history[0]
+        else:
+            y = x
+            for j, old in enumerate(history):  # history[j]: n_history - j steps ago
+                y = VEC.where(dv.delay == n_history - j, old, y)
+        return y, history[1:] + (x,)
+
+    def sensed_torque(x, mode_prev, k, history, z):
         """Mode and torque at sample k from the sensed (delayed, noisy) state; the new history."""
-        y = x
-        if sensing.delay:
-            y, history = as_vec(history[0]), jnp.concatenate([history[1:], x.stacked()[None]], axis=0)
+        y, history = delayed(x, history)
         if sensing.noisy:
             y = y + as_vec(noise_sigma * jax.random.normal(jax.random.fold_in(key, k), (4,), dtype))
+        if dist.sensor_noise:
+            y = y + Vec(disturb.sensor_noise(dv, z))
         mode = controllers.next_mode(mode_prev, y, law, gains, nominal)
         if not sensed:
             return mode, None, history
         Mc, bc = plant_terms(engine, controller_model, y)
         return mode, controllers.torque(Mc, bc, y, mode, law, gains, nominal), history
 
-    def stage(x, mode, state, j):
+    def stage(x, mode, state, j, external):
         """RK4 stage j at x + offset dt k_prev; state = (k_prev, weighted sum, torque).
 
         The torque is re-evaluated at the stage ('continuous') or only at the first
@@ -161,45 +187,59 @@ def rollout(
             Mc, bc = plant_terms(engine, controller_model, xs) if own_model else (Ms, bs)
             new = controllers.torque(Mc, bc, xs, mode, law, gains, nominal)
             tau = new if (law.feedback == "continuous" or first is True) else jnp.where(first, new, tau)
+        if dist.friction or dist.motor or external is not None:
+            Ms, bs = disturb.disturbed_terms(dist, dv, Ms, bs, xs, external)
         k_j = state_derivative(Ms, bs, xs, tau)
         return (k_j, acc + weight * k_j, tau), tau
 
-    def step(x, mode, tau):
+    def step(x, mode, tau, external):
         """One RK4 step from x; returns the next state and the torque applied at x."""
         zero = VEC.zeros_like(x)
         state = (zero, zero, jnp.zeros(cell_shape, dtype) if tau is None else tau)
         if engine.name == "mjx":  # a loop over the stages: MJX's graph is compiled once, not four times
-            state, taus = jax.lax.scan(lambda s, j: stage(x, mode, s, j), state, jnp.arange(4))
+            state, taus = jax.lax.scan(lambda s, j: stage(x, mode, s, j, external), state, jnp.arange(4))
             tau_at_x = taus[0]
         else:  # unrolled: XLA fuses the four stages with the rest of the step
-            state, tau_at_x = stage(x, mode, state, 0)
+            state, tau_at_x = stage(x, mode, state, 0, external)
             for j in range(1, 4):
-                state, _ = stage(x, mode, state, j)
+                state, _ = stage(x, mode, state, j, external)
         return (x + (dt / 6.0) * state[1]).astype(dtype), tau_at_x
 
     def body(carry: Carry, k):
         x = carry.x
-        mode, tau, history = sensed_torque(x, carry.mode, k, carry.history)
-        x_next, tau = step(x, mode, tau)
+        z = disturb.standard_normals(dv, k, dtype) if dist.sensor_noise or dist.actuator else None
+        mode, tau, history = sensed_torque(x, carry.mode, k, carry.history, z)
+        if dist.actuator:
+            tau = disturb.actuate(dv, tau, carry.tau_prev, z, gains.torque_lo, gains.torque_hi)
+        external = disturb.pulse_torques(dist.pulses, pulses, dv, k * dt) if pulses else None
+        x_next, tau = step(x, mode, tau, external)
         energy = analytic.total_energy(plant.lumped, x)
         tally = metrics.observe(carry.tally, k, x, mode, tau, energy, rule)
+        tau_prev = None if carry.tau_prev is None else (tau if external is None else tau + external[1])
+        running = None if costs is None else leaderboard.observe_costs(carry.costs, costs, k, x, tau)
         out = (x, tau, mode, energy) if record else None
-        return Carry(x_next, mode, tally, history), out
+        return Carry(x_next, mode, tally, history, tau_prev, running), out
 
     mode0 = jnp.asarray(controllers.initial_mode(law), jnp.int32)
     mode0, tally0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, cell_shape), (mode0, metrics.start(x0, mode0)))
-    history = jnp.broadcast_to(x0.stacked(), (sensing.delay, 4)).astype(dtype) if sensing.delay else None
-    carry = Carry(x0, mode0, tally0, history)
+    history = (x0,) * n_history
+    tau0 = jnp.zeros(cell_shape, dtype) if dist.actuator else None
+    costs0 = None if costs is None else leaderboard.start_costs(x0)
+    carry = Carry(x0, mode0, tally0, history, tau0, costs0)
     if record:
         carry, traj = jax.lax.scan(body, carry, jnp.arange(n_steps + 1, dtype=jnp.int32), unroll=unroll)
         traj = (traj[0].stacked(), *traj[1:])
     else:
         carry, traj = jax.lax.fori_loop(0, n_steps + 1, lambda k, c: body(c, k)[0], carry, unroll=unroll), None
-    return metrics.finish(carry.tally, n_steps, dt, rule), traj
+    verdict = metrics.finish(carry.tally, n_steps, dt, rule)
+    if costs is None:
+        return verdict, traj
+    return verdict, traj, leaderboard.finish_costs(carry.costs, costs)
 
 
 rollout_jit = jax.jit(
-    rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing", "unroll")
+    rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing", "unroll", "disturbance",
+                              "costs")
 )
 
 
@@ -289,14 +329,16 @@ def check_state(x0, name: str = "x0") -> np.ndarray:
 def simulate(
     model: AcrobotModel, config: ControllerConfig, x0, duration: float, dt: float = 1e-3,
     engine: str = "mujoco", rule: SuccessRule = SuccessRule(), controller_params: AcrobotParams | None = None,
-    dtype=None,
+    dtype=None, disturbances: "disturb.Disturbances | None" = None,
 ) -> Trajectory:
     """Run `config` on the model for `duration` s from x0 (paper coordinates).
 
     engine: 'mujoco' (MuJoCo C, float64), 'mjx' or 'analytic' (JAX; dtype float64
     by default where x64 is on).  controller_params: the controller's model
-    (default: the model's own parameters).
+    (default: the model's own parameters).  disturbances: a `spong_mj.disturb.Disturbances`.
     """
+    if disturbances is not None and not isinstance(disturbances, disturb.Disturbances):
+        raise InputError(f"disturbances must be a spong_mj.disturb.Disturbances, got {disturbances!r}")
     if engine not in ENGINES:
         raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
     n_steps = steps_for(duration, dt)
@@ -312,17 +354,24 @@ def simulate(
         "K": np.asarray(nominal.K).tolist(), "S": np.asarray(nominal.S).tolist(),
         "e_top": float(analytic.upright_energy(model.params.lumped())),
     }
+    if disturbances is not None and disturbances.active:
+        meta["disturbances"] = dataclasses.asdict(disturbances)
     if engine == "mujoco":
         from spong_mj.cloop import simulate_mujoco
 
-        x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule)
+        x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule,
+                                                        disturbances)
         meta["dtype"], meta["path"] = "float64", "MuJoCo C, traced scalar program per step"
     else:
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)
+        dist = disturbances or disturb.Disturbances()
+        if dist.spec(dt).sampled and config.feedback != "zoh":
+            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
+                             " controller: use feedback 'zoh'")
         verdict, (x, tau, mode, energy) = rollout_jit(
             eng, law, rule, n_steps, dt, True, plant, cast_floats(gains, dtype), cast_floats(nominal, dtype),
-            jnp.asarray(x0, dtype),
+            jnp.asarray(x0, dtype), disturbance=dist.spec(dt), dvalues=cast_floats(dist.values(dt), dtype),
         )
         x, tau, mode, energy = (np.asarray(a) for a in (x, tau, mode, energy))
         verdict = Verdict(*(np.asarray(v) for v in verdict))

@@ -19,7 +19,7 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
              plant_set: Mapping[str, float] | None = None, capture: "str | Capture" = "30",
              release: float = math.inf, switch: bool = True, torque_limit: float = math.inf,
              feedback: str = "continuous", window: float = 2.0, tol: float = 0.05, hold_tol: float = math.pi / 2,
-             dtype: str = "float64", **gains):
+             dtype: str = "float64", disturbances=None, **gains):
     """Run one closed loop from x0 and return its `Trajectory` (samples at t = k dt, k = 0..n).
 
     controller: a law name ('pfl1' Sigma1, eqs. 7-13; 'pfl2' Sigma2, eqs. 29-35; 'energy'; 'lqr',
@@ -31,7 +31,9 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     model) with `set` parameters (plant and controller); plant_set: the simulated plant's only.
     capture: RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture; release: x~'Sx~ above which the
     supervisor returns to swing-up; torque_limit [N m]; feedback 'continuous' or 'zoh'.
-    window, tol, hold_tol: the success rule (`SuccessRule`).
+    window, tol, hold_tol: the success rule (`SuccessRule`).  disturbances: a
+    `spong_mj.disturb.Disturbances` (damping, friction, motor inertia, noise, delay, the actuator's
+    response, pulses; the default None: none).
     """
     from spong_mj.model import AcrobotModel, load_model
     from spong_mj.rollout import simulate as run_loop
@@ -68,4 +70,4 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     with x64:
         return run_loop(plant, config, x0, duration, dt, engine=engine, rule=rule,
                         controller_params=nominal.params if plant_set else None,
-                        dtype=None if engine == "mujoco" else dtype)
+                        dtype=None if engine == "mujoco" else dtype, disturbances=disturbances)
