@@ -13,6 +13,9 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - gain maps: `gain_map(controller, kp=[...], kd=[...], ...)` -> xarray.Dataset; `sweep_config`,
   `SweepConfig`, `config_from_meta`, `open_map`, `save_map`, `summary`, `verify`, `compare`, `plot_map`;
 - studies: `basin_of_attraction` (the LQR's basin), `rank_robustness`, `validation_report`;
+- leaderboard scores: `score(controller, kp=..., profile="spong")` -> ScoreCard; `score_cards`,
+  `score_population` (a population's scores in one batch); disturbances: `Disturbances`, `Pulses`
+  (simulate(..., disturbances=...));
 - videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`;
 - settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`.
 """
@@ -41,6 +44,9 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "plot_map": ("spong_mj.plots", "plot_map"),
     "basin_of_attraction": ("spong_mj.basin", "compute_basin"),
     "rank_robustness": ("spong_mj.robustness", "rank"),
+    **{name: ("spong_mj.scorecard", name) for name in ("score", "score_cards", "ScoreCard")},
+    "score_population": ("spong_mj.scoring", "evaluate"),
+    **{name: ("spong_mj.disturb", name) for name in ("Disturbances", "Pulses")},
     "validation_report": ("spong_mj.validate", "report"),
     **{name: ("spong_mj.video", name) for name in ("render", "use_offscreen_gl")},
     "InputError": ("spong_mj.errors", "InputError"),

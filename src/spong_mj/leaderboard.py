@@ -19,8 +19,10 @@ Two settings profiles: 'leaderboard' (the published numbers, for the leaderboard
 0.3 m arm with a 6 N m motor) and 'spong' (the same numbers carried to Spong's plant by
 dynamic similarity: every quantity scaled by the mass M0 = m1 + m2, the length L0 = l1 + l2
 and the time T0 = sqrt(L0 / g) of each plant, so a dynamically similar controller scores
-the same; and Spong's start 0.1 rad from the hanging rest, where the leaderboard starts at
-rest, from which Spong's laws never move).
+the same, except the controller's sampling: dt stays 2 ms (500 Hz; scaled, 4.9 ms, Sigma1's
+default balance gains lose the arm), the run lasts the scaled 10 s in whole steps; and
+Spong's start 0.1 rad from the hanging rest, where the leaderboard starts at rest, from which
+Spong's laws never move).
 """
 
 from __future__ import annotations
@@ -41,8 +43,9 @@ LEADERBOARD_PLANT = {"m1": 0.5234602302310271, "m2": 0.6255677234174437, "l1": 0
 COST_NAMES = ("swingup_time", "energy", "tau_cost", "tau_smoothness", "velocity_cost")
 NORMALIZE = {"swingup_time": 20.0, "energy": 60.0, "tau_cost": 20.0, "tau_smoothness": 0.1, "velocity_cost": 400.0}
 # dimensions of each cost as powers of (mass, length, time): energy J, N^2 m^2 s, N m, rad^2/s
+# (the smoothness: torque increments per step of an unscaled dt, so torque per time)
 COST_DIMENSIONS = {"swingup_time": (0, 0, 1), "energy": (1, 2, -2), "tau_cost": (2, 4, -3),
-                   "tau_smoothness": (1, 2, -2), "velocity_cost": (0, 0, -1)}
+                   "tau_smoothness": (1, 2, -3), "velocity_cost": (0, 0, -1)}
 FINAL_BOX = (0.35, 0.35, 1.0, 1.0)  # robustness success: |wrapped errors| and |rates| below
 HEIGHT = 0.9  # performance success: tip above HEIGHT (l1 + l2)
 
@@ -78,7 +81,7 @@ def settings(profile: str, params: dict, spong_x0: tuple[float, float, float, fl
     """The constants of a profile for the plant `params` (m1, m2, l1, l2, g at least).
 
     'leaderboard': dt 2 ms, 10 s, |tau| <= 6 N m, start at the hanging rest, the published
-    normalisations.  'spong': the same scaled by dynamic similarity (module docstring), from spong_x0.
+    normalisations.  'spong': the same scaled by dynamic similarity (module docstring, dt kept), from spong_x0.
     """
     from spong_mj.errors import InputError
 
@@ -92,7 +95,8 @@ def settings(profile: str, params: dict, spong_x0: tuple[float, float, float, fl
     m1, l1, t1 = scales(LEADERBOARD_PLANT)
     fm, fl, ft = m0 / m1, l0 / l1, t0 / t1
     torque = fm * fl * fl / (ft * ft)
-    base = Settings(profile=profile, dt=0.002 * ft, duration=10.0 * ft, torque_limit=6.0 * torque, x0=spong_x0,
+    n_steps = round(10.0 * ft / 0.002)
+    base = Settings(profile=profile, dt=0.002, duration=n_steps * 0.002, torque_limit=6.0 * torque, x0=spong_x0,
                     normalize={}, factors=(fm, fl, ft, torque))
     return dataclasses.replace(base, normalize={k: v * base.scale(COST_DIMENSIONS[k]) for k, v in NORMALIZE.items()})
 

@@ -14,6 +14,7 @@ COMMANDS = {
     "render": "off-screen MP4/GIF videos",
     "basin": "the LQR's basin of attraction",
     "robustness": "gain sets ranked by the share of perturbed plants they capture",
+    "score": "leaderboard score cards (performance, robustness) of controller settings",
 }
 
 

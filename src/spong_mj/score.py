@@ -1,0 +1,11 @@
+"""`python -m spong_mj.score`: leaderboard score cards (spong_mj.cli.score).
+
+An entry point only: the library functions are `spong_mj.score(...)` (spong_mj.scorecard) and
+`spong_mj.scoring.evaluate`, so do not import this module.
+"""
+
+if __name__ == "__main__":
+    from spong_mj.cli import run
+    from spong_mj.cli.score import main
+
+    raise SystemExit(run("spong_mj.score", main))

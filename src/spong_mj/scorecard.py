@@ -1,0 +1,169 @@
+"""Score cards: the leaderboard scores of controller settings, as JSON, a table and a figure.
+
+`score(controller, kp=..., ...)` -> ScoreCard of one setting; `score_cards(settings)` runs
+several (each law's settings in one batch, `spong_mj.scoring.evaluate`).  The command line
+is `python -m spong_mj.score` (spong_mj.cli.score).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from spong_mj import leaderboard
+from spong_mj.scoring import CRITERIA, MODEL_PARAMETERS, evaluate
+
+LEVEL_UNITS = {"velocity_noise": "rad/s", "torque_noise": "N m", "torque_response": "k", "delay": "s",
+               "perturbations": "profile"}
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoreCard:
+    """One setting's scores.  costs: the performance run's five costs; terms: tanh(pi c / n) of each;
+    criteria: name -> share of levels passed; level_success: name -> success share per level."""
+
+    label: str
+    law: str
+    gains: dict[str, float]
+    performance: float
+    swung_up: bool
+    costs: dict[str, float]
+    terms: dict[str, float]
+    robustness: float
+    criteria: dict[str, float]
+    level_success: dict[str, list]
+    levels: dict[str, list]
+    settings: dict[str, Any]
+    run: dict[str, Any]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"version": leaderboard.VERSION, **dataclasses.asdict(self)}
+
+    def write_json(self, path: str | Path) -> Path:
+        from spong_mj.results import atomic_path, check_writable
+
+        path = check_writable(path, (".json",))
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(self.as_dict(), indent=1))
+        return path
+
+
+def cards_from(scores: dict, labels: Sequence[str]) -> list[ScoreCard]:
+    """One ScoreCard per setting of an `evaluate` result."""
+    st, p, config = scores["settings"], scores["plan"], scores["config"]
+    settings = {"profile": st.profile, "dt": st.dt, "duration": st.duration, "torque_limit": scores["torque_limit"],
+                "x0": list(st.x0), "normalize": st.normalize, "similarity_factors": dict(zip(
+                    ("mass", "length", "time", "torque"), st.factors)), "criteria": list(p.criteria)}
+    run = {"engine": scores["engine"], "dtype": scores["dtype"], "seed": scores["seed"], "feedback": "zoh",
+           "integrator": "RK4", "rollouts": p.n_cells, "wall_s_all_settings": scores["timing"]["wall_s"]}
+    levels = {k: np.asarray(v).tolist() for k, v in p.levels.items()}
+    cards = []
+    for i, label in enumerate(labels):
+        costs = {k: float(scores["costs"][k][i]) for k in leaderboard.COST_NAMES}
+        gains = dict(config.values)
+        gains.update({k: float(v[i]) for k, v in scores["gains"].items()})
+        cards.append(ScoreCard(
+            label=label, law=config.law.name, gains=gains, performance=float(scores["performance"][i]),
+            swung_up=bool(scores["costs"]["height_success"][i]), costs=costs,
+            terms={k: float(np.tanh(np.pi * costs[k] / st.normalize[k])) for k in leaderboard.COST_NAMES},
+            robustness=float(scores["robustness"][i]),
+            criteria={k: float(v["fraction"][i]) for k, v in scores["criteria"].items()},
+            level_success={k: np.asarray(v["level_success"][i]).tolist() for k, v in scores["criteria"].items()},
+            levels=levels, settings=settings, run=run))
+    return cards
+
+
+def default_settings() -> list[tuple[str, str, dict]]:
+    """(label, law, gains): the paper's Sigma1 gains and each law's documented defaults."""
+    from spong_mj.robustness import candidates
+
+    return candidates(None)
+
+
+def score_cards(settings: Sequence[tuple[str, str, dict]] | None = None, **options) -> list[ScoreCard]:
+    """Score cards of (label, law, gains) settings (default: `default_settings()`), in their order;
+    options: those of `spong_mj.scoring.evaluate` (profile, criteria, engine, model, seed, dtype, torque_limit)."""
+    from spong_mj.controllers import ControllerConfig
+
+    settings = list(default_settings() if settings is None else settings)
+    cards: dict[int, ScoreCard] = {}
+    for law in dict.fromkeys(s[1] for s in settings):  # one batch per law
+        mine = [i for i, s in enumerate(settings) if s[1] == law]
+        names = sorted({k for i in mine for k in settings[i][2]})
+        base = ControllerConfig(law)
+        defaults = dict(base.values)
+        gains = {k: [settings[i][2].get(k, defaults[k]) for i in mine]
+                 for k in names}
+        scores = evaluate(base, gains or None, **options)
+        for i, card in zip(mine, cards_from(scores, [settings[i][0] for i in mine] if gains else
+                                            [settings[mine[0]][0]])):
+            cards[i] = card
+        if not gains:  # the same setting listed more than once
+            for i in mine[1:]:
+                cards[i] = dataclasses.replace(cards[mine[0]], label=settings[i][0])
+    return [cards[i] for i in range(len(settings))]
+
+
+def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = "spong", **options) -> ScoreCard:
+    """The score card of one setting: controller (a law name, 'module:NAME', a Law or a ControllerConfig)
+    with its gains as keywords (defaults: the law's documented values); profile 'spong' or 'leaderboard';
+    other options: `spong_mj.scoring.evaluate`'s (criteria, engine, model, seed, dtype, torque_limit)."""
+    from spong_mj.controllers import ControllerConfig
+    from spong_mj.laws import Law
+
+    keys = {"criteria", "engine", "model", "seed", "dtype", "torque_limit", "chunk_cells", "progress"}
+    run_options = {k: options.pop(k) for k in list(options) if k in keys}
+    config = controller if isinstance(controller, ControllerConfig) else ControllerConfig(controller, **options)
+    if isinstance(controller, ControllerConfig) and options:
+        from spong_mj.errors import InputError
+
+        raise InputError(f"score: give a ControllerConfig or gains, not both ({', '.join(options)})")
+    name = config.law.name if isinstance(config.law, Law) else str(controller)
+    scores = evaluate(config, None, profile=profile, **run_options)
+    values = dict(config.values)
+    return cards_from(scores, [label or f"{name} ({', '.join(f'{k} {v:g}' for k, v in values.items())})"])[0]
+
+
+def card_table(cards: Sequence[ScoreCard]) -> str:
+    from spong_mj.text import table
+
+    crit = [c for c in CRITERIA if c in cards[0].criteria] if cards else []
+    rows = [[c.label, round(c.performance, 3), round(c.robustness, 3),
+             *[round(100 * c.criteria[k], 1) for k in crit]] for c in cards]
+    return table(["setting", "performance", "robustness", *[f"{k} [%]" for k in crit]], rows)
+
+
+def plot_card(card: ScoreCard, path: str | Path) -> Path:
+    """One panel per criterion: the success share against the level (the model: one row per parameter)."""
+    from matplotlib.figure import Figure
+
+    from spong_mj.results import check_writable
+
+    path = check_writable(path, (".png",))
+    names = list(card.criteria)
+    fig = Figure(figsize=(4.2 * len(names), 3.8))
+    for i, name in enumerate(names):
+        ax = fig.add_subplot(1, len(names), i + 1)
+        success = np.asarray(card.level_success[name], float)
+        if name == "model":
+            ax.imshow(success.reshape(len(MODEL_PARAMETERS), -1), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
+                      extent=(0.75 - 0.0125, 1.25 + 0.0125, len(MODEL_PARAMETERS) - 0.5, -0.5))
+            ax.set_yticks(range(len(MODEL_PARAMETERS)), MODEL_PARAMETERS)
+            ax.set_xlabel("level (relative; Ir, b, cf: their range)")
+        else:
+            x = np.asarray(card.levels[name], float)
+            ax.plot(x, success, "o-", ms=3)
+            ax.axhline(0.5, color="grey", lw=0.8, ls=":")
+            ax.set_ylim(-0.05, 1.05)
+            ax.set_xlabel(f"{name.replace('_', ' ')} [{LEVEL_UNITS[name]}]")
+        ax.set_title(f"{name.replace('_', ' ')}: {100 * card.criteria[name]:.0f} %", fontsize=10)
+    fig.suptitle(f"{card.label}: performance {card.performance:.3f}, robustness {card.robustness:.3f}"
+                 f" ({card.settings['profile']} profile, {leaderboard.VERSION.split(' (')[0]})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path

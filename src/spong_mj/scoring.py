@@ -1,0 +1,220 @@
+"""Leaderboard scores of any controller, for one setting (a score card) or a whole population at once.
+
+The definitions are the RealAIGym acrobot leaderboard's (`spong_mj.leaderboard`): the
+performance score of one undisturbed run and the robustness score, the mean over six
+criteria of the share of levels passed (robustness_v2/benchmark_controller.py):
+- model: 10 parameters x 21 levels, each changed alone while the controller keeps the
+  nominal model: motor inertia Ir, m1 r1, I1, b1, cf1, m2 r2, m2, I2, b2, cf2 (r: the centre
+  of mass; I about the joint, as the leaderboard's plant defines it: I_joint = I + m lc^2 here);
+- velocity noise (21 levels, 10 runs each, a level passes when more than half succeed);
+- torque noise (21 x 10); torque response k (21); measurement delay (21); 50 random pulse profiles.
+A run succeeds when its true final state is within (0.35, 0.35, 1, 1) of upright.
+Every run of a card is one cell of one batch (`spong_mj.batch`): 1 + 210 + 210 + 210 + 21 + 21 + 50
+= 723 cells, a population of P settings P x 723; noise and pulses are seeded per cell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from spong_mj import leaderboard
+from spong_mj.disturb import DisturbanceSpec, Pulses
+from spong_mj.errors import InputError
+
+CRITERIA = ("model", "velocity_noise", "torque_noise", "torque_response", "delay", "perturbations")
+MODEL_PARAMETERS = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2", "cf2")
+N_LEVELS, REPETITIONS, PROFILES = 21, 10, 50
+PLANT_INPUTS = ("lc1", "I1", "m2", "lc2", "I2")
+DISTURB_INPUTS = ("b1", "b2", "cf1", "cf2", "Ir", "velocity_noise", "torque_noise", "torque_response", "delay",
+                  "pulses")
+PERFORMANCE = -1  # the criterion index of the performance run
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """The cells of one score card: per-cell inputs, and which criterion and level each serves."""
+
+    settings: leaderboard.Settings
+    inputs: dict[str, np.ndarray]
+    criterion: np.ndarray  # index into `criteria`, PERFORMANCE for the performance run
+    level: np.ndarray  # level index within the criterion (model: parameter * N_LEVELS + level)
+    criteria: tuple[str, ...]
+    levels: dict[str, np.ndarray]  # the level values shown (model: (10, 21))
+    disturbance: DisturbanceSpec
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.criterion)
+
+
+def check_criteria(criteria: Sequence[str] | None) -> tuple[str, ...]:
+    criteria = tuple(CRITERIA if criteria is None else criteria)
+    bad = [c for c in criteria if c not in CRITERIA]
+    if bad or not criteria or len(set(criteria)) != len(criteria):
+        raise InputError(f"criteria {', '.join(bad) or list(criteria)!r}: allowed (each once) {', '.join(CRITERIA)}")
+    return criteria
+
+
+def model_levels(params: Mapping[str, float], st: leaderboard.Settings) -> dict[str, np.ndarray]:
+    """The 10 x 21 values of the model criterion, as the leaderboard lists them (scaled for 'spong')."""
+    fm, fl, ft, torque = st.factors
+    rel = np.linspace(0.75, 1.25, N_LEVELS)
+    m1, m2, lc1, lc2 = params["m1"], params["m2"], params["lc1"], params["lc2"]
+    i1j, i2j = params["I1"] + m1 * lc1**2, params["I2"] + m2 * lc2**2
+    return {"Ir": np.linspace(0.0, 1e-4, N_LEVELS) * fm * fl**2, "m1r1": rel * m1 * lc1, "I1": rel * i1j,
+            "b1": np.linspace(-0.1, 0.1, N_LEVELS) * torque * ft, "cf1": np.linspace(-0.2, 0.2, N_LEVELS) * torque,
+            "m2r2": rel * m2 * lc2, "m2": rel * m2, "I2": rel * i2j,
+            "b2": np.linspace(-0.1, 0.1, N_LEVELS) * torque * ft, "cf2": np.linspace(-0.2, 0.2, N_LEVELS) * torque}
+
+
+def model_cell(name: str, value: float, params: Mapping[str, float]) -> dict[str, float]:
+    """The cell inputs (this package's centre-of-mass inertias) of one model level: the other
+    joint-axis inertias and masses kept, as the leaderboard's plant keeps them."""
+    m1, m2, lc1, lc2 = params["m1"], params["m2"], params["lc1"], params["lc2"]
+    i1j, i2j = params["I1"] + m1 * lc1**2, params["I2"] + m2 * lc2**2
+    cell = {"lc1": lc1, "I1": params["I1"], "m2": m2, "lc2": lc2, "I2": params["I2"]}
+    if name == "m1r1":
+        cell.update(lc1=value / m1, I1=i1j - value**2 / m1)
+    elif name == "I1":
+        cell.update(I1=value - m1 * lc1**2)
+    elif name == "m2r2":
+        cell.update(lc2=value / m2, I2=i2j - value**2 / m2)
+    elif name == "m2":
+        cell.update(m2=value, I2=i2j - value * lc2**2)
+    elif name == "I2":
+        cell.update(I2=value - m2 * lc2**2)
+    else:  # Ir, b, cf: disturbance values
+        cell[name] = value
+    return cell
+
+
+def plan(st: leaderboard.Settings, params: Mapping[str, float], criteria: Sequence[str] | None = None,
+         seed: int = 0) -> Plan:
+    """The cells of a score card: the performance run first, then each criterion's levels x repetitions."""
+    criteria = check_criteria(criteria)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise InputError(f"seed must be a whole number in [0, 2^32), got {seed!r}")
+    fm, fl, ft, torque = st.factors
+    nominal = {"lc1": params["lc1"], "I1": params["I1"], "m2": params["m2"], "lc2": params["lc2"], "I2": params["I2"]}
+    rows: list[tuple[int, int, dict]] = [(PERFORMANCE, 0, {})]
+    levels: dict[str, np.ndarray] = {}
+    for ci, name in enumerate(criteria):
+        if name == "model":
+            table = model_levels(params, st)
+            levels[name] = np.stack([table[p] for p in MODEL_PARAMETERS])
+            rows += [(ci, pi * N_LEVELS + li, model_cell(p, float(v), params))
+                     for pi, p in enumerate(MODEL_PARAMETERS) for li, v in enumerate(table[p])]
+        elif name in ("velocity_noise", "torque_noise"):
+            top = 0.5 / ft if name == "velocity_noise" else 1.1 * torque
+            levels[name] = np.linspace(0.0, top, N_LEVELS)
+            rows += [(ci, li, {name: float(v)}) for li, v in enumerate(levels[name]) for _ in range(REPETITIONS)]
+        elif name == "torque_response":
+            levels[name] = np.linspace(0.1, 2.0, N_LEVELS)
+            rows += [(ci, li, {name: float(v)}) for li, v in enumerate(levels[name])]
+        elif name == "delay":
+            steps = np.rint(np.linspace(0.0, 0.04, N_LEVELS) * ft / st.dt).astype(int)
+            levels[name] = steps * st.dt  # whole steps (exact for the leaderboard's 2 ms; rounded when scaled)
+            rows += [(ci, li, {"delay": int(s)}) for li, s in enumerate(steps)]
+        else:  # perturbations
+            levels[name] = np.arange(PROFILES, dtype=float)
+            rows += [(ci, li, {"pulses": 1.0}) for li in range(PROFILES)]
+    n = len(rows)
+    defaults = {**nominal, **{k: (0 if k == "delay" else 1.0 if k == "torque_response" else 0.0) for k in DISTURB_INPUTS}}
+    inputs = {k: np.array([r[2].get(k, v) for r in rows], dtype=int if k == "delay" else float)
+              for k, v in defaults.items()}
+    inputs["seed"] = ((seed * 1_000_003 + np.arange(n, dtype=np.uint64)) % 2**32).astype(np.uint32)
+    pulses = Pulses(per_joint=3, gap=1.0 * ft, horizon=st.duration, width=(0.05 * ft, 0.1 * ft),
+                    amplitude=(0.5 * torque, 5.0 * torque), joints=(1,))
+    spec = DisturbanceSpec(friction="model" in criteria, motor="model" in criteria,
+                           sensor_noise="velocity_noise" in criteria,
+                           actuator="torque_noise" in criteria or "torque_response" in criteria,
+                           max_delay=int(inputs["delay"].max()), pulses=pulses if "perturbations" in criteria else None)
+    return Plan(settings=st, inputs=inputs, criterion=np.array([r[0] for r in rows]),
+                level=np.array([r[1] for r in rows]), criteria=criteria, levels=levels, disturbance=spec)
+
+
+def aggregate(p: Plan, results: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """Scores from the verdicts of a plan's cells; results[name]: (P, n_cells)."""
+    costs = {k: results[k][:, 0] for k in leaderboard.COST_NAMES + ("height_success",)}
+    out: dict[str, Any] = {"performance": leaderboard.performance_score(costs, p.settings.normalize),
+                           "costs": costs, "criteria": {}}
+    ok = np.asarray(results["final_success"], bool)
+    fractions = []
+    for ci, name in enumerate(p.criteria):
+        mine = p.criterion == ci
+        lv = p.level[mine]
+        per_level = np.stack([ok[:, mine][:, lv == i].mean(1) for i in range(lv.max() + 1)], -1)
+        frac = (per_level > 0.5).mean(-1)  # noisy criteria: a majority of the repetitions
+        out["criteria"][name] = {"fraction": frac, "level_success": per_level}
+        fractions.append(frac)
+    out["robustness"] = np.mean(fractions, axis=0)
+    return out
+
+
+def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, profile: str = "spong",
+             criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
+             dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int = 1 << 17,
+             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """The scores of a population: gains[name] (P,) for each mapped gain of `config` (a law name or a
+    ControllerConfig; its other gains fixed).  Returns {'performance': (P,), 'robustness': (P,),
+    'costs': {name: (P,)}, 'criteria': {name: {'fraction': (P,), 'level_success': (P, levels)}},
+    'plan': Plan, 'timing': {...}}.  torque_limit: default the profile's."""
+    import jax
+
+    from spong_mj.batch import BatchRunner, CellSpec
+    from spong_mj.controllers import ControllerConfig
+    from spong_mj.model import AcrobotModel, load_model
+
+    t0 = time.perf_counter()
+    model = model if isinstance(model, AcrobotModel) else load_model(model)
+    params = model.params.as_dict()
+    from spong_mj.simulation import DEFAULT_X0
+
+    st = leaderboard.settings(profile, params, DEFAULT_X0)
+    limit = st.torque_limit if torque_limit is None else torque_limit
+    base = config if isinstance(config, ControllerConfig) else ControllerConfig(config)
+    base = base.replace(feedback="zoh", torque_limit=limit)
+    gains = {k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()}
+    names = tuple(gains)
+    for k in names:
+        if k not in base.law.number_names():
+            raise InputError(f"{k!r} is not a gain of {base.law.name}; gains: {', '.join(base.law.number_names())}")
+    sizes = {len(v) for v in gains.values()} or {1}
+    if len(sizes) != 1:
+        raise InputError(f"every gain needs the same number of values, got {sorted(sizes)}")
+    n_settings = sizes.pop()
+    for i in (0, n_settings - 1):
+        base.replace(**{k: float(v[i]) for k, v in gains.items()})  # checks the values' ranges
+    p = plan(st, params, criteria, seed)
+    cells = CellSpec(gains=names, plant=PLANT_INPUTS, seed=True, disturb=DISTURB_INPUTS)
+    n_steps = round(st.duration / st.dt)
+    costs = leaderboard.CostSpec(n_samples=n_steps, dt=st.dt, l1=params["l1"], l2=params["l2"],
+                                 height=leaderboard.HEIGHT * (params["l1"] + params["l2"]))
+    runner = BatchRunner(model, base, cells, duration=n_steps * st.dt, dt=st.dt, x0=st.x0, engine=engine,
+                         dtype=dtype, controller_params=model.params, disturbance=p.disturbance, costs=costs)
+    t_setup = time.perf_counter() - t0
+    per_call = max(1, min(n_settings, chunk_cells // p.n_cells))  # settings per batch (one batch shape)
+    results: dict[str, list] = {}
+    with jax.enable_x64(dtype == "float64"):
+        for lo in range(0, n_settings, per_call):
+            picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
+            batch = {k: np.tile(v, per_call) for k, v in p.inputs.items()}
+            batch.update({k: np.repeat(gains[k][picks], p.n_cells) for k in names})
+            out = runner(batch)
+            n = min(per_call, n_settings - lo)
+            for k, v in out.items():
+                results.setdefault(k, []).append(v[: n * p.n_cells].reshape(n, p.n_cells))
+            if progress:
+                progress(lo + n, n_settings)
+    merged = {k: np.concatenate(v) for k, v in results.items()}
+    scores = aggregate(p, merged)
+    wall = time.perf_counter() - t0
+    scores.update(plan=p, settings=st, torque_limit=limit, config=base, gains=gains, engine=engine, dtype=dtype,
+                  seed=seed, timing={"setup_s": t_setup, "wall_s": wall, "rollouts": n_settings * p.n_cells,
+                                     "steps_per_s": n_settings * p.n_cells * n_steps / max(wall - t_setup, 1e-9)})
+    return scores
