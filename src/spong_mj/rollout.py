@@ -146,10 +146,19 @@ def rollout(
     n_history = max(sensing.delay, dist.max_delay)
     pulses = disturb.pulse_parameters(dist.pulses, dv, dtype) if dist.pulses else None
 
-    def delayed(x, history):
-        """The state `delay` steps ago (x0 before the run had as many) and the new history."""
+    ring = n_history and dist.max_delay and cell_shape == ()  # one cell (under vmap): a ring buffer
+
+    def delayed(x, history, k):
+        """The state `delay` steps ago (x0 before the run had as many) and the new history.
+
+        One cell keeps the last n_history states in a ring buffer, (n_history, 4), slot k mod n_history
+        holding sample k's; a fused kernel's block keeps them as Vecs, oldest first, and selects."""
         if not n_history:
             return x, history
+        if ring:
+            back = history[jnp.remainder(k - dv.delay, n_history)]
+            y = VEC.where(dv.delay == 0, x, as_vec(back))
+            return y, history.at[jnp.remainder(k, n_history)].set(x.stacked())
         if not dist.max_delay:  # the sensing delay: a static number of steps
             y = history[0]
         else:
@@ -160,7 +169,7 @@ def rollout(
 
     def sensed_torque(x, mode_prev, k, history, z):
         """Mode and torque at sample k from the sensed (delayed, noisy) state; the new history."""
-        y, history = delayed(x, history)
+        y, history = delayed(x, history, k)
         if sensing.noisy:
             y = y + as_vec(noise_sigma * jax.random.normal(jax.random.fold_in(key, k), (4,), dtype))
         if dist.sensor_noise:
@@ -222,7 +231,7 @@ def rollout(
 
     mode0 = jnp.asarray(controllers.initial_mode(law), jnp.int32)
     mode0, tally0 = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, cell_shape), (mode0, metrics.start(x0, mode0)))
-    history = (x0,) * n_history
+    history = jnp.broadcast_to(x0.stacked(), (n_history, 4)).astype(dtype) if ring else (x0,) * n_history
     tau0 = jnp.zeros(cell_shape, dtype) if dist.actuator else None
     costs0 = None if costs is None else leaderboard.start_costs(x0)
     carry = Carry(x0, mode0, tally0, history, tau0, costs0)

@@ -53,9 +53,9 @@ class Plan:
 
 
 def check_criteria(criteria: Sequence[str] | None) -> tuple[str, ...]:
-    criteria = tuple(CRITERIA if criteria is None else criteria)
+    criteria = tuple(CRITERIA if criteria is None else criteria)  # () : the performance run alone
     bad = [c for c in criteria if c not in CRITERIA]
-    if bad or not criteria or len(set(criteria)) != len(criteria):
+    if bad or len(set(criteria)) != len(criteria):
         raise InputError(f"criteria {', '.join(bad) or list(criteria)!r}: allowed (each once) {', '.join(CRITERIA)}")
     return criteria
 
@@ -152,69 +152,97 @@ def aggregate(p: Plan, results: Mapping[str, np.ndarray]) -> dict[str, Any]:
         frac = (per_level > 0.5).mean(-1)  # noisy criteria: a majority of the repetitions
         out["criteria"][name] = {"fraction": frac, "level_success": per_level}
         fractions.append(frac)
-    out["robustness"] = np.mean(fractions, axis=0)
+    out["robustness"] = np.mean(fractions, axis=0) if fractions else np.full(len(ok), np.nan)
     return out
 
 
-def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, profile: str = "spong",
-             criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
-             dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int = 1 << 17,
-             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """The scores of a population: gains[name] (P,) for each mapped gain of `config` (a law name or a
-    ControllerConfig; its other gains fixed).  Returns {'performance': (P,), 'robustness': (P,),
-    'costs': {name: (P,)}, 'criteria': {name: {'fraction': (P,), 'level_success': (P, levels)}},
-    'plan': Plan, 'timing': {...}}.  torque_limit: default the profile's."""
-    import jax
+class Scorer:
+    """The leaderboard scores of settings of one law: `scorer(gains)` with gains[name] (P,) for the
+    gains in `names` (the config's other gains fixed) -> `aggregate`'s dict, run in batches of
+    `per_call` settings (one batch shape, compiled once)."""
 
-    from spong_mj.batch import BatchRunner, CellSpec
-    from spong_mj.controllers import ControllerConfig
-    from spong_mj.model import AcrobotModel, load_model
+    def __init__(self, config, names: Sequence[str] = (), *, profile: str = "spong",
+                 criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
+                 dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int = 1 << 17,
+                 kernel: str = "auto"):
+        from spong_mj.batch import BatchRunner, CellSpec
+        from spong_mj.controllers import ControllerConfig
+        from spong_mj.model import AcrobotModel, load_model
+        from spong_mj.simulation import DEFAULT_X0
 
+        self.model = model if isinstance(model, AcrobotModel) else load_model(model)
+        params = self.model.params.as_dict()
+        self.settings = leaderboard.settings(profile, params, DEFAULT_X0)
+        self.torque_limit = self.settings.torque_limit if torque_limit is None else torque_limit
+        base = config if isinstance(config, ControllerConfig) else ControllerConfig(config)
+        self.config = base.replace(feedback="zoh", torque_limit=self.torque_limit)
+        self.names = tuple(names)
+        for k in self.names:
+            if k not in self.config.law.number_names():
+                raise InputError(f"{k!r} is not a gain of {self.config.law.name};"
+                                 f" gains: {', '.join(self.config.law.number_names())}")
+        self.engine, self.dtype, self.seed = engine, dtype, seed
+        self.plan = plan(self.settings, params, criteria, seed)
+        n_steps = round(self.settings.duration / self.settings.dt)
+        costs = leaderboard.CostSpec(n_samples=n_steps, dt=self.settings.dt, l1=params["l1"], l2=params["l2"],
+                                     height=leaderboard.HEIGHT * (params["l1"] + params["l2"]))
+        cells = CellSpec(gains=self.names, plant=PLANT_INPUTS, seed=True, disturb=DISTURB_INPUTS)
+        self.runner = BatchRunner(self.model, self.config, cells, duration=n_steps * self.settings.dt,
+                                  dt=self.settings.dt, x0=self.settings.x0, engine=engine, dtype=dtype,
+                                  controller_params=self.model.params, disturbance=self.plan.disturbance,
+                                  costs=costs, kernel=kernel)
+        self.steps = n_steps
+        self.per_call = max(1, chunk_cells // self.plan.n_cells)
+
+    def check(self, gains: Mapping[str, np.ndarray]) -> int:
+        if set(gains) != set(self.names):
+            raise InputError(f"give values for exactly the gains {', '.join(self.names) or '(none)'}")
+        sizes = {len(v) for v in gains.values()} or {1}
+        if len(sizes) != 1:
+            raise InputError(f"every gain needs the same number of values, got {sorted(sizes)}")
+        n = sizes.pop()
+        for pick in (np.argmin, np.argmax):  # the law's ranges, at each gain's extremes
+            for k in self.names:
+                self.config.replace(**{k: float(gains[k][pick(gains[k])])})
+        return n
+
+    def __call__(self, gains: Mapping[str, Sequence[float]] | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+        import jax
+
+        gains = {k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()}
+        n_settings = self.check(gains)
+        p, per_call = self.plan, min(self.per_call, n_settings)
+        results: dict[str, list] = {}
+        with jax.enable_x64(self.dtype == "float64"):
+            for lo in range(0, n_settings, per_call):
+                picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
+                batch = {k: np.tile(v, per_call) for k, v in p.inputs.items()}
+                batch.update({k: np.repeat(gains[k][picks], p.n_cells) for k in self.names})
+                out = self.runner(batch)
+                n = min(per_call, n_settings - lo)
+                for k, v in out.items():
+                    results.setdefault(k, []).append(v[: n * p.n_cells].reshape(n, p.n_cells))
+                if progress:
+                    progress(lo + n, n_settings)
+        return aggregate(p, {k: np.concatenate(v) for k, v in results.items()})
+
+
+def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, progress=None, **options) -> dict[str, Any]:
+    """The scores of a population: gains[name] (P,) for mapped gains of `config` (a law name or a
+    ControllerConfig; its other gains fixed); options: `Scorer`'s (profile 'spong' or 'leaderboard',
+    criteria, engine, model, seed, dtype, torque_limit: default the profile's, chunk_cells).
+    Returns {'performance': (P,), 'robustness': (P,), 'costs': {name: (P,)}, 'criteria': {name:
+    {'fraction': (P,), 'level_success': (P, levels)}}, and 'plan', 'settings', 'config', 'timing'}."""
     t0 = time.perf_counter()
-    model = model if isinstance(model, AcrobotModel) else load_model(model)
-    params = model.params.as_dict()
-    from spong_mj.simulation import DEFAULT_X0
-
-    st = leaderboard.settings(profile, params, DEFAULT_X0)
-    limit = st.torque_limit if torque_limit is None else torque_limit
-    base = config if isinstance(config, ControllerConfig) else ControllerConfig(config)
-    base = base.replace(feedback="zoh", torque_limit=limit)
-    gains = {k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()}
-    names = tuple(gains)
-    for k in names:
-        if k not in base.law.number_names():
-            raise InputError(f"{k!r} is not a gain of {base.law.name}; gains: {', '.join(base.law.number_names())}")
-    sizes = {len(v) for v in gains.values()} or {1}
-    if len(sizes) != 1:
-        raise InputError(f"every gain needs the same number of values, got {sorted(sizes)}")
-    n_settings = sizes.pop()
-    for i in (0, n_settings - 1):
-        base.replace(**{k: float(v[i]) for k, v in gains.items()})  # checks the values' ranges
-    p = plan(st, params, criteria, seed)
-    cells = CellSpec(gains=names, plant=PLANT_INPUTS, seed=True, disturb=DISTURB_INPUTS)
-    n_steps = round(st.duration / st.dt)
-    costs = leaderboard.CostSpec(n_samples=n_steps, dt=st.dt, l1=params["l1"], l2=params["l2"],
-                                 height=leaderboard.HEIGHT * (params["l1"] + params["l2"]))
-    runner = BatchRunner(model, base, cells, duration=n_steps * st.dt, dt=st.dt, x0=st.x0, engine=engine,
-                         dtype=dtype, controller_params=model.params, disturbance=p.disturbance, costs=costs)
+    scorer = Scorer(config, tuple(gains or ()), **options)
     t_setup = time.perf_counter() - t0
-    per_call = max(1, min(n_settings, chunk_cells // p.n_cells))  # settings per batch (one batch shape)
-    results: dict[str, list] = {}
-    with jax.enable_x64(dtype == "float64"):
-        for lo in range(0, n_settings, per_call):
-            picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
-            batch = {k: np.tile(v, per_call) for k, v in p.inputs.items()}
-            batch.update({k: np.repeat(gains[k][picks], p.n_cells) for k in names})
-            out = runner(batch)
-            n = min(per_call, n_settings - lo)
-            for k, v in out.items():
-                results.setdefault(k, []).append(v[: n * p.n_cells].reshape(n, p.n_cells))
-            if progress:
-                progress(lo + n, n_settings)
-    merged = {k: np.concatenate(v) for k, v in results.items()}
-    scores = aggregate(p, merged)
+    scores = scorer(gains, progress)
     wall = time.perf_counter() - t0
-    scores.update(plan=p, settings=st, torque_limit=limit, config=base, gains=gains, engine=engine, dtype=dtype,
-                  seed=seed, timing={"setup_s": t_setup, "wall_s": wall, "rollouts": n_settings * p.n_cells,
-                                     "steps_per_s": n_settings * p.n_cells * n_steps / max(wall - t_setup, 1e-9)})
+    rollouts = len(scores["performance"]) * scorer.plan.n_cells
+    scores.update(plan=scorer.plan, settings=scorer.settings, torque_limit=scorer.torque_limit, config=scorer.config,
+                  gains={k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()},
+                  engine=scorer.engine, dtype=scorer.dtype, seed=scorer.seed,
+                  timing={"setup_s": t_setup, "wall_s": wall, "rollouts": rollouts,
+                          "steps_per_s": rollouts * scorer.steps / max(wall - t_setup, 1e-9)})
     return scores

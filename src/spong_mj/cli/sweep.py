@@ -161,6 +161,14 @@ def build_parser() -> Parser:
     d.add_argument("--heartbeat-timeout", type=positive_int, default=None,
                    help="seconds after which a silent process counts as dead and the run ends (default 100)")
     add_compile_cache_args(p)
+    sc = p.add_argument_group("score maps (the RealAIGym leaderboard's scores of every gain cell; spong_mj.score)")
+    sc.add_argument("--score", choices=("performance", "robustness"), default=None,
+                    help="map this leaderboard score instead of captures (the leaderboard fixes dt, duration,"
+                         " start and zoh feedback; --torque-limit default: the profile's)")
+    sc.add_argument("--profile", choices=("spong", "leaderboard"), default=None,
+                    help="with --score: the constants scaled to Spong's plant (default) or as published")
+    sc.add_argument("--criteria", default=None, help="with --score robustness: criteria, comma-separated (default all)")
+    sc.add_argument("--seed", type=int, default=None, help="with --score: seed of the noise and pulse draws (default 0)")
     p.add_argument("--show", metavar="FILE", help="re-plot an existing map (and print its summary); no sweep")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"), help="cell-by-cell agreement of two maps; no sweep")
     return p
@@ -193,7 +201,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if key in file_values:
             raise InputError(f"{args.config}: {key!r} is a command-line action, not a key of a config file")
     run_values = {k: file_values.pop(k) for k in RUN_KEYS if k in file_values}
-    skip = ("preset", "config", "out", "verify", "no_progress", "force", "show", "compare", "gain") + DIST_KEYS
+    skip = ("preset", "config", "out", "verify", "no_progress", "force", "show", "compare", "gain") + DIST_KEYS \
+        + SCORE_KEYS
     cli = {k: v for k, v in vars(args).items() if v is not None and k not in skip}
     cli.update(law_values(args, axes=True))
     for key in RUN_KEYS:
@@ -222,12 +231,73 @@ def main(argv: Sequence[str] | None = None) -> int:
     values.update(file_values)
     values.update(cli)
     config = config_from_mapping(values, args.config or "options")
-    out_name = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}.npz"
+    stem = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}"
+    out_name = f"{stem}.npz" if not args.score else f"{stem}_{args.score}.npz"
     out = run_values.get("out") or Path("sweeps") / out_name
+    if args.score or any(getattr(args, k) is not None for k in SCORE_KEYS):
+        return run_score_map(args, cli, config, Path(out), verify_n, progress=not run_values.get("no_progress"),
+                             force=bool(run_values.get("force")))
     join_processes(args)
     use_compile_cache(not args.no_compile_cache)
     return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"),
                      force=bool(run_values.get("force")), argv=argv)
+
+
+SCORE_KEYS = ("score", "profile", "criteria", "seed")
+# what the leaderboard fixes: refused with --score
+NOT_WITH_SCORE = ("duration", "dt", "x0", "feedback", "window", "tol", "hold_tol", "vary", "obs_noise", "delay",
+                  "noise_samples", "plant_set", "rho", "release")
+
+
+def run_score_map(args, given: dict, config, out: Path, verify_n: int, *, progress: bool, force: bool) -> int:
+    """`--score`: the leaderboard score of every gain cell, its heatmap and best cell (analytic engine
+    unless --engine)."""
+    import dataclasses
+
+    import numpy as np
+
+    from spong_mj.results import check_writable, open_map, save_map
+    from spong_mj.scoremap import plot_score_map, score_map
+
+    if not args.score:
+        given_keys = [k for k in SCORE_KEYS if getattr(args, k) is not None]
+        raise InputError(f"--{given_keys[0]} goes with --score performance|robustness")
+    clash = [k for k in NOT_WITH_SCORE if k in given] + (["verify"] if verify_n else [])
+    if clash:
+        raise InputError(f"--{clash[0].replace('_', '-')} does not apply to a score map: the leaderboard fixes dt,"
+                         " duration, start state, zoh feedback and its success rule")
+    if args.criteria is not None and args.score != "robustness":
+        raise InputError("--criteria goes with --score robustness")
+    if args.distributed or args.coordinator:
+        raise InputError("score maps run in one process (on all its devices); drop the distributed options")
+    out = check_writable(out, (".npz", ".nc"))
+    if out.exists() and not force:
+        raise InputError(f"--out {out} exists: choose another --out, or give --force to overwrite it")
+    use_compile_cache(not args.no_compile_cache)
+    criteria = None if args.criteria is None else [c.strip() for c in args.criteria.split(",") if c.strip()]
+    if "engine" not in given:  # the leaderboard's arithmetic: eqs. (1)-(2) (MJX agrees to 1e-11; --engine mjx)
+        config = dataclasses.replace(config, engine="analytic")
+    bar, close = progress_bar(f"{config.law.name} {args.score} map", progress, unit="setting")
+    try:
+        ds = score_map(config, score=args.score, profile=args.profile or "spong", criteria=criteria,
+                       seed=args.seed or 0, torque_limit=given.get("torque_limit"),
+                       checkpoint=Path(str(out) + ".partial"), progress=lambda d, n: bar(d, n), log=print)
+    finally:
+        close()
+    save_map(out, ds)
+    png = plot_score_map(ds, out.with_suffix(".png"))
+    value = ds[args.score].values
+    best = np.unravel_index(np.nanargmax(value), value.shape)
+    names = ds.attrs["axes"]
+    cell = ", ".join(f"{n} = {ds[n].values[i]:.4g}" for n, i in zip(names, best))
+    t = ds.attrs["timing"]
+    print(f"{ds.attrs['version']}; {args.score} score of {value.size} gain cells ({ds.attrs['runs_per_cell']} runs"
+          f" each, profile {ds.attrs['profile']}, |tau| <= {ds.attrs['settings']['torque_limit']:g} N m)")
+    print(f"best: {cell}: {value[best]:.3f}; cells with a swing-up: {int(ds['swung_up'].values.sum())};"
+          f" mean {np.nanmean(value):.3f}")
+    print(f"wall {t['wall_s']:.1f} s ({config.engine} engine, {config.dtype})")
+    print(f"wrote {out} and {png}")
+    return 0
 
 
 DIST_KEYS = ("coordinator", "num_processes", "process_id", "distributed", "dist_timeout", "heartbeat_timeout",

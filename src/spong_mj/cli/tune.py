@@ -1,0 +1,170 @@
+"""`python -m spong_mj.tune`: tune a law's gains by CMA-ES, a whole population per batch.
+
+The law's gains are searched inside their declared ranges (or --range NAME=LO:HI), log-scaled
+where a range spans a decade; a gain given a value (--kd 6, --gain NAME=VALUE) is held fixed.
+Objectives: capture_rate (share of the plant set captured; default plant set m2=±10:3,
+lc2=±10:3, I2=±20:3, the robustness ranking's), time (mean time to capture, uncaptured = the
+run's duration), performance and robustness (the leaderboard scores).  Constraints:
+--torque-limit (hard: the torque is clipped), --max-time (hard: a later capture does not
+count), --min-capture-rate (hard, by ranking: candidates below it rank after all that meet it).
+After every generation the optimizer's state and the history are written to --out; the same
+command resumes there, a different configuration there is refused unless --force.
+Exit status 0; 1 when no evaluated candidate met --min-capture-rate; 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Sequence
+
+from spong_mj.cli import (
+    Parser,
+    add_compile_cache_args,
+    add_law_args,
+    add_model_args,
+    law_settings,
+    load_model_from_args,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    run,
+    use_compile_cache,
+)
+from spong_mj.cli.parsing import eval_number, parse_assignment, parse_state, parse_vary
+from spong_mj.errors import InputError
+from spong_mj.text import table
+
+
+def parse_range(text: str) -> tuple[str, tuple[float, float]]:
+    """'NAME=LO:HI' ('pi' allowed) -> (name, (lo, hi)); the values are checked against the law by the library."""
+    name, sep, rest = text.partition("=")
+    lo, colon, hi = rest.partition(":")
+    name = name.strip()
+    if not sep or not colon or not name:
+        raise InputError(f"--range expects NAME=LO:HI, got {text!r}")
+    try:
+        return name, (float(eval_number(lo)), float(eval_number(hi)))
+    except ValueError:
+        raise InputError(f"--range {text!r}: LO and HI must be numbers") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from spong_mj.tune import OBJECTIVES
+
+    parser = Parser(prog="python -m spong_mj.tune", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    g = parser.add_argument_group("what is tuned")
+    g.add_argument("--controller", default="pfl1", metavar="LAW",
+                   help="pfl1, pfl2, energy or a law of your own MODULE:NAME (default pfl1)")
+    add_law_args(g)
+    g.add_argument("--range", dest="ranges", action="append", default=[], metavar="NAME=LO:HI",
+                   help="search range of a gain, inside the law's declared range (repeatable; default: the declared"
+                        " range, a decade either side of the default where it is unbounded)")
+    g = parser.add_argument_group("objective and constraints")
+    g.add_argument("--objective", choices=tuple(OBJECTIVES), default="capture_rate", help="default capture_rate")
+    g.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
+                   help="the plant set (repeatable; the plants are the product; default m2=±10:3, lc2=±10:3, I2=±20:3)")
+    g.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a plant parameter different from the controller's model")
+    g.add_argument("--nominal", action="store_true", help="the plant set is the nominal plant alone (no --vary)")
+    g.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m] (default none)")
+    g.add_argument("--max-time", type=positive_float, default=math.inf, help="a capture after this [s] does not count")
+    g.add_argument("--min-capture-rate", type=nonnegative_float, default=0.0,
+                   help="the least share of the plant set the winner must capture (0..1, default 0)")
+    g.add_argument("--profile", default="spong", help="settings profile of the scores (default spong)")
+    g = parser.add_argument_group("simulation")
+    g.add_argument("--duration", type=positive_float, default=None,
+                   help="seconds per rollout (default: the robustness ranking's for the law, else 20)")
+    g.add_argument("--dt", type=positive_float, default=1e-3)
+    g.add_argument("--x0", default=None, help="initial state q1,q2,dq1,dq2, 'pi' allowed (default -pi/2+0.1,0,0,0)")
+    g.add_argument("--capture", default="30", help="capture region: RHO, lyapunov:RHO or box:ANGLE,RATE (default 30)")
+    g.add_argument("--feedback", choices=("continuous", "zoh"), default="continuous")
+    g = parser.add_argument_group("optimizer")
+    g.add_argument("--population", type=positive_int, default=16, help="first population (default 16; IPOP doubles it)")
+    g.add_argument("--sigma0", type=positive_float, default=0.3, help="initial step, a share of the search box (0.3)")
+    g.add_argument("--patience", type=positive_int, default=20,
+                   help="generations without improvement that end a restart (default 20)")
+    g.add_argument("--evaluations", type=positive_int, default=2000, help="budget of gain settings (default 2000)")
+    g.add_argument("--max-generations", type=positive_int, default=None, help="stop after this many generations")
+    g.add_argument("--restarts", type=int, default=8, help="most restarts after the first run (default 8)")
+    g.add_argument("--seed", type=int, default=0)
+    g = parser.add_argument_group("output")
+    g.add_argument("--out", default=None, help="output folder (default runs/tune_LAW_OBJECTIVE)")
+    g.add_argument("--force", action="store_true", help="start over in an --out that holds another configuration")
+    g.add_argument("--map", help="a gain map of the two tuned gains to draw the final population on")
+    g.add_argument("--no-verify", action="store_true", help="don't re-run the winner on MuJoCo C and MJX")
+    g.add_argument("--quiet", action="store_true", help="no line per generation")
+    parser.add_argument("--engine", choices=("analytic", "mjx"), default="analytic",
+                        help="the tuning engine (default analytic; the winner is verified on MuJoCo C and MJX)")
+    parser.add_argument("--dtype", choices=("float32", "float64"), default="float32", help="default float32")
+    add_model_args(parser)
+    add_compile_cache_args(parser)
+    args = parser.parse_args(argv)
+    use_compile_cache(not args.no_compile_cache)
+    from spong_mj.laws import resolve_law
+    from spong_mj.results import check_writable
+    from spong_mj.tune import tune
+
+    law = resolve_law(args.controller)
+    if args.nominal and args.vary:
+        raise InputError("--nominal and --vary: give one")
+    options = dict(
+        objective=args.objective, fixed=law_settings(args, law), ranges=dict(parse_range(r) for r in args.ranges),
+        vary=() if args.nominal else [parse_vary(v) for v in args.vary] if args.vary else None,
+        plant_set=dict(parse_assignment(s) for s in args.plant_set), torque_limit=args.torque_limit,
+        max_time=args.max_time, min_capture_rate=args.min_capture_rate, duration=args.duration, dt=args.dt,
+        x0=None if args.x0 is None else tuple(parse_state(args.x0)), capture=args.capture, feedback=args.feedback,
+        engine=args.engine, dtype=args.dtype, population=args.population, sigma0=args.sigma0,
+        patience=args.patience, seed=args.seed, profile=args.profile)
+    out = args.out or f"runs/tune_{law.name}_{args.objective}"
+    check_writable(f"{out}/result.json", (".json",))
+    model = load_model_from_args(args)
+
+    def progress(r: dict) -> None:
+        if not args.quiet:
+            print(f"  restart {r['restart']} generation {r['restart_generation']:3d} (population"
+                  f" {r['population']}): best {r['best']:.4g}, median {r['median']:.4g}, best so far"
+                  f" {r['best_so_far']:.4g}; {r['evaluations']} evaluated, {r['wall_s']:.0f} s", flush=True)
+
+    result = tune(args.controller, model=model,
+                  max_evaluations=args.evaluations, max_generations=args.max_generations, max_restarts=args.restarts,
+                  out=out, force=args.force, verify=not args.no_verify, map_path=args.map, progress=progress,
+                  **options)
+    print(summary(result))
+    return 0 if result.feasible else 1
+
+
+def summary(result) -> str:
+    """What was tuned, the winner with its figures and verification, and the files written."""
+    c = result.config
+    pct = lambda v: "-" if v is None or v != v else f"{100 * v:.0f} %"  # noqa: E731
+    num = lambda v, unit="": "-" if v is None or v != v else f"{v:.4g}{unit}"  # noqa: E731
+    plants = ", ".join(f"{n} x (1 ± {p:g} %), {k} values" for n, p, k in c.vary) or "nominal plant"
+    lines = [f"{c.controller_config(result.gains).describe()}",
+             f"objective {c.objective}; plants: {plants}{'; ' + ', '.join(f'{k}={v:g}' for k, v in c.plant_set) if c.plant_set else ''};"
+             f" {c.duration:g} s rollouts on {c.engine} ({c.dtype})"
+             + (f"; captures after {c.max_time:g} s do not count" if math.isfinite(c.max_time) else "")
+             + (f"; at least {pct(c.min_capture_rate)} of the plants" if c.min_capture_rate else ""),
+             f"{result.evaluations} gain settings evaluated in {result.generations} generations, {result.restarts}"
+             f" restart(s), {result.wall_s:.0f} s; stopped: {result.stop}",
+             table(["gain", "search range", "best"],
+                   [[d.name, f"{d.lo:.4g} .. {d.hi:.4g}{' (log)' if d.log else ''}", f"{result.gains[d.name]:.5g}"]
+                    for d in c.space]),
+             f"best {c.objective} = {num(result.value)}; plants captured {pct(result.capture_rate)}, mean time to"
+             f" capture {num(result.mean_time, ' s')}, median peak |tau| {num(result.peak_torque, ' N m')}"]
+    if not result.feasible:
+        lines.append(f"NO evaluated setting captured at least {pct(c.min_capture_rate)} of the plants")
+    v = result.verification
+    if v:
+        lines.append("verification of the winner over the plant set: " + "; ".join(
+            f"{name} {pct(v[key]['capture_rate'])} captured"
+            + (f" ({v[key]['agree_with_tuning']} of {v['n_plants']} verdicts as on {v['tuning_engine']})"
+               if "agree_with_tuning" in v[key] else "")
+            for key, name in (("mujoco", "MuJoCo C"), ("mjx", "MJX"))))
+    if result.files:
+        lines.append("wrote " + ", ".join(result.files.values()))
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(run("spong_mj.tune", main))
