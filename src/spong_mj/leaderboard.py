@@ -190,3 +190,11 @@ def performance_score(costs: dict, normalize: dict) -> np.ndarray:
     terms = sum(np.tanh(np.pi * np.asarray(costs[k], float) / normalize[k]) for k in COST_NAMES)
     success = np.asarray(costs["height_success"], bool)
     return np.where(success, 1.0 - terms / len(COST_NAMES), 0.0)
+
+
+def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
+    """The same costs from a stored run (x (n+1, 4), applied tau (n+1,), n = spec.n_samples steps)."""
+    tally = start_costs(np.asarray(x[0]))
+    for k in range(len(x)):
+        tally = observe_costs(tally, spec, np.int32(k), np.asarray(x[k]), np.asarray(tau[k]))
+    return finish_costs(tally, spec)

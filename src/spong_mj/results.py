@@ -261,7 +261,8 @@ def save_map(path: str | Path, ds) -> Path:
 
 
 def open_map(path: str | Path):
-    """A gain map written by save_map (.npz or .nc, old files included) as a Dataset."""
+    """A gain map (or a score map, `spong_mj.scoremap`) written by save_map (.npz or .nc, old files
+    included) as a Dataset."""
     path = existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr
@@ -279,7 +280,8 @@ def open_map(path: str | Path):
             raise InputError(f"{path} is not a spong_mj gain map (no 'axes' in its meta)")
         coords = {k: data[k] for k in meta["axes"]}
         arrays = {k: v for k, v in data.items() if k not in coords}
-    missing = [k for k in MAP_ARRAYS if k not in arrays]
+    required = ("performance", "swung_up") if meta.get("kind") == "score map" else MAP_ARRAYS
+    missing = [k for k in required if k not in arrays]
     if missing:
         raise InputError(f"{path} is not a spong_mj gain map: missing arrays {', '.join(missing)}")
     shape = tuple(len(c) for c in coords.values())

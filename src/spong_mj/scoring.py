@@ -246,3 +246,17 @@ def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, prog
                   timing={"setup_s": t_setup, "wall_s": wall, "rollouts": rollouts,
                           "steps_per_s": rollouts * scorer.steps / max(wall - t_setup, 1e-9)})
     return scores
+
+
+def cell_run(p: Plan, i: int, params: Mapping[str, float]):
+    """Cell i of a plan as one run's inputs: (plant parameter overrides, `Disturbances`), for
+    `spong_mj.simulate(..., plant_set=..., disturbances=...)` (e.g. on MuJoCo C)."""
+    from spong_mj.disturb import Disturbances
+
+    v = {k: a[i] for k, a in p.inputs.items()}
+    plant = {k: float(v[k]) for k in PLANT_INPUTS if float(v[k]) != float(params[k])}
+    pulses = p.disturbance.pulses if v["pulses"] else None
+    return plant, Disturbances(damping=(float(v["b1"]), float(v["b2"])), coulomb=(float(v["cf1"]), float(v["cf2"])),
+                               motor_inertia=float(v["Ir"]), velocity_noise=float(v["velocity_noise"]),
+                               torque_noise=float(v["torque_noise"]), torque_response=float(v["torque_response"]),
+                               delay=int(v["delay"]) * p.settings.dt, pulses=pulses, seed=int(v["seed"]))

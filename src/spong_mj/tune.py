@@ -10,7 +10,9 @@ Objectives (`OBJECTIVES`): 'capture_rate', the share of a plant set captured (de
 set: the robustness ranking's, m2 +-10 %, lc2 +-10 %, I2 +-20 %, 3 values each, 27 plants;
 ties broken by the mean time to capture, which can never outweigh one plant); 'time', the mean
 time to capture over the plant set, a plant not captured counting as the run's duration
-(minimised); 'performance' and 'robustness', the leaderboard scores of `spong_mj.score`.
+(minimised); 'performance' and 'robustness', the leaderboard scores of `spong_mj.scoring`
+(run by its own settings: the profile's duration, start, torque limit unless `torque_limit` is
+given, zoh feedback and disturbances; `criteria` picks the robustness criteria).
 
 Constraints: `torque_limit` [N m] is a hard limit of the physics (the supervisor clips the
 torque in every mode); `max_time` [s] is a hard limit per rollout (a capture after it does not
@@ -55,8 +57,8 @@ from spong_mj.robustness import DURATIONS, plant_set_values
 OBJECTIVES = {
     "capture_rate": "share of the plant set captured (maximised)",
     "time": "mean time to capture over the plant set, uncaptured = the run's duration (minimised)",
-    "performance": "the leaderboard's performance score (spong_mj.score; maximised)",
-    "robustness": "the leaderboard's robustness score (spong_mj.score; maximised)",
+    "performance": "the leaderboard's performance score (spong_mj.scoring; maximised)",
+    "robustness": "the leaderboard's robustness score (spong_mj.scoring; maximised)",
 }
 MAXIMISED = ("capture_rate", "performance", "robustness")
 DEFAULT_VARY = (("m2", 10.0, 3), ("lc2", 10.0, 3), ("I2", 20.0, 3))  # the robustness ranking's plant set
@@ -170,6 +172,7 @@ class TuneConfig:
     patience: int = 20
     seed: int = 0
     profile: str = "spong"
+    criteria: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         law = resolve_law(self.controller)
@@ -204,6 +207,13 @@ class TuneConfig:
         object.__setattr__(self, "_space", search_space(law, {n: (lo, hi) for n, lo, hi in self.ranges},
                                                           dict(self.fixed)))
         object.__setattr__(self, "_rule", map_config.rule())
+        if self.objective in ("performance", "robustness"):
+            from spong_mj.scoring import check_criteria
+
+            object.__setattr__(self, "criteria", check_criteria(self.criteria))
+        elif self.criteria is not None:
+            raise InputError(f"--criteria chooses the robustness score's criteria; objective {self.objective!r}"
+                             " runs the plant set")
         if math.isfinite(self.max_time) and self.max_time < self.dt:
             raise InputError(f"--max-time {self.max_time:g} s is shorter than one step (dt {self.dt:g} s)")
 
@@ -279,28 +289,38 @@ _KEEP_RUNNERS = 4
 def batch_runner(model, controller: ControllerConfig, names: tuple[str, ...], plants: tuple[str, ...], *,
                  duration: float, dt: float, x0, engine: str, dtype: str, rule: SuccessRule):
     """A BatchRunner over (gains `names`, plant parameters `plants`) cells, the controller keeping the model's
-    parameters; the same arguments (and the same model object) again give the same runner, whose compiled
-    programs are reused (tune, its restarts at each population size, a resumed run, random_search)."""
+    parameters; the same arguments with a model of the same physics again give the same runner, whose
+    compiled programs are reused (tune, its restarts at each population size, a resumed run, random_search)."""
+    import jax
+
     from spong_mj.batch import BatchRunner, CellSpec
 
-    key = (id(model), controller, names, plants, duration, dt, tuple(x0), engine, dtype, rule)
+    key = (model.physics_sha256, model.params, model.torque_range, controller, names, plants, duration, dt,
+           tuple(x0), engine, dtype, rule, jax.config.jax_enable_x64)
     if key not in _RUNNERS:
         while len(_RUNNERS) >= _KEEP_RUNNERS:
             _RUNNERS.pop(next(iter(_RUNNERS)))
-        _RUNNERS[key] = (model, BatchRunner(model, controller, CellSpec(gains=names, plant=plants),
-                                            duration=duration, dt=dt, x0=x0, engine=engine, dtype=dtype, rule=rule,
-                                            controller_params=model.params))
-    return _RUNNERS[key][1]  # the model is kept with it, so its id stays its own
+        _RUNNERS[key] = BatchRunner(model, controller, CellSpec(gains=names, plant=plants), duration=duration, dt=dt,
+                                    x0=x0, engine=engine, dtype=dtype, rule=rule, controller_params=model.params)
+    return _RUNNERS[key]
 
 
 class Evaluator:
-    """The objective of a population (P, d) of gain settings: one batch of P x n_plants rollouts."""
+    """The objective of a population (P, d) of gain settings: one batch of P x n_plants rollouts (and,
+    for the scores, the batch of P score cards of `spong_mj.scoring.Scorer`)."""
 
     def __init__(self, config: TuneConfig, model):
         self.config, self.model = config, model
         self.plants = plant_set_values(model, config.vary, dict(config.plant_set))
         self.n_plants = len(next(iter(self.plants.values()))) if self.plants else 1
-        self.runner = None
+        self.runner = self.scorer = None
+        if config.objective in ("performance", "robustness"):
+            from spong_mj.scoring import Scorer
+
+            self.scorer = Scorer(config.controller_config(), config.names(), profile=config.profile,
+                                 criteria=config.criteria, engine=config.engine, model=model, seed=config.seed,
+                                 dtype=config.dtype,
+                                 torque_limit=config.torque_limit if math.isfinite(config.torque_limit) else None)
         if config.needs_capture():
             self.runner = batch_runner(model, config.controller_config(), config.names(), tuple(self.plants),
                                        duration=config.duration, dt=config.dt, x0=config.x0, engine=config.engine,
@@ -328,10 +348,7 @@ class Evaluator:
         elif c.objective == "time":
             out["value"] = loss = out["mean_time"]
         else:
-            from spong_mj import score
-
-            scores = score.evaluate(c.controller_config(), {k: gains[:, i] for i, k in enumerate(c.names())},
-                                    profile=c.profile, engine=c.engine, model=self.model, seed=c.seed, dtype=c.dtype)
+            scores = self.scorer({k: gains[:, i] for i, k in enumerate(c.names())})
             out["value"] = np.asarray(scores[c.objective], float)
             loss = -out["value"]
         out["violation"] = np.maximum(c.min_capture_rate - np.nan_to_num(out["capture_rate"], nan=1.0), 0.0) \
@@ -596,7 +613,7 @@ def random_search(controller: "str | Law | TuneConfig" = "pfl1", *, evaluations:
 
 
 def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: list | None = None) -> dict:
-    """The winner over the plant set on MuJoCo C (float64, one rollout per plant) and on MJX (one batch):
+    """The winner over the plant set on MuJoCo C (one rollout per plant) and on MJX (one batch), both float64:
     per engine the share captured and the per-plant verdicts (a capture after max_time does not count),
     and how many plants agree with the tuning engine's verdicts `tuned` (where the plant set ran)."""
     from spong_mj.batch import BatchRunner, CellSpec
@@ -616,12 +633,13 @@ def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: 
         c_verdicts.append(bool(v.captured) and float(v.t_capture) <= config.max_time)
     out["mujoco"] = {"captured": c_verdicts, "wall_s": time.perf_counter() - t0}
     t0 = time.perf_counter()
-    runner = BatchRunner(model, controller, CellSpec(gains=config.names(), plant=tuple(plants)),
-                         duration=config.duration, dt=config.dt, x0=config.x0, engine="mjx", dtype=config.dtype,
-                         rule=config.rule, controller_params=model.params)
-    v = runner({**{k: np.full(n, gains[k]) for k in config.names()}, **plants})
+    with _precision("float64"):
+        runner = BatchRunner(model, controller, CellSpec(gains=config.names(), plant=tuple(plants)),
+                             duration=config.duration, dt=config.dt, x0=config.x0, engine="mjx", dtype="float64",
+                             rule=config.rule, controller_params=model.params)
+        v = runner({**{k: np.full(n, gains[k]) for k in config.names()}, **plants})
     out["mjx"] = {"captured": (v["captured"].astype(bool) & (v["t_capture"] <= config.max_time)).tolist(),
-                  "wall_s": time.perf_counter() - t0, "dtype": config.dtype}
+                  "wall_s": time.perf_counter() - t0}
     for engine in ("mujoco", "mjx"):
         cap = out[engine]["captured"]
         out[engine]["capture_rate"] = float(np.mean(cap))
@@ -715,17 +733,20 @@ def plot_population(result: TuneResult, path: Path, gain_map=None) -> Path:
     every = np.array([g for r in h for g in r["gains"]])
     ax.plot(every[:, 1], every[:, 0], ".", ms=2, color="0.45", alpha=0.5, label="evaluated")
     last = np.array(h[-1]["gains"])
-    label, scale = _objective_label(c)
-    sc = ax.scatter(last[:, 1], last[:, 0], c=scale * np.asarray(h[-1]["value"], float), cmap="plasma", s=28,
-                    edgecolors="k", linewidths=0.6, label="final generation", zorder=3)
-    fig.colorbar(sc, ax=ax, label=label, shrink=0.85)
+    if gain_map is None:  # the final generation coloured by its values; over a map, the map's colours say them
+        label, scale = _objective_label(c)
+        sc = ax.scatter(last[:, 1], last[:, 0], c=scale * np.asarray(h[-1]["value"], float), cmap="viridis", s=28,
+                        edgecolors="k", linewidths=0.6, label="final generation", zorder=3)
+        fig.colorbar(sc, ax=ax, label=label, shrink=0.85)
+    else:
+        ax.plot(last[:, 1], last[:, 0], "o", ms=5, mfc="white", mec="k", mew=0.7, label="final generation", zorder=3)
     ax.plot(result.gains[xdim.name], result.gains[ydim.name], "*", ms=16, mfc="#ffd84d", mec="k", label="best", zorder=4)
     for dim, axis in ((xdim, "x"), (ydim, "y")):
         getattr(ax, f"set_{axis}lim")(dim.lo, dim.hi)
         getattr(ax, f"set_{axis}label")(dim.name + (" (log scale)" if dim.log else ""))
         if dim.log:
             getattr(ax, f"set_{axis}scale")("log")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, frameon=False)
     ax.set_title(pretty(f"{c.law.name}: {c.objective}, {result.evaluations} settings evaluated"), fontsize=9)
     return save(fig, path)
 

@@ -1,0 +1,144 @@
+"""Leaderboard scores (issue 5/7): the costs as the leaderboard's code computes them, the scores of a
+setting that never swings up, and the same cards on the analytic engine, MJX and MuJoCo C."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import spong_mj as sm
+from spong_mj import leaderboard, scoring
+from spong_mj.errors import InputError
+
+
+def leaderboard_costs(T, X, U, l1, l2):
+    """double_pendulum analysis/leaderboard.py (v2), transcribed: X in its coordinates (q1 from the
+    hanging position), U = (shoulder, elbow) torques, rows 0..N-1."""
+    energy = sum(np.sum(np.abs(np.diff(X.T[j]) * U.T[j][:-1])) for j in (0, 1))
+    delta_t = np.diff(T)
+    tau_cost = np.einsum("ij, i, jk, ik", U[:-1], delta_t, np.eye(2), U[:-1])
+    smoothness = np.std(np.diff(U.T[0])) + np.std(np.diff(U.T[1]))
+    V = X.T[2:].T
+    velocity_cost = np.einsum("ij, i, jk, ik", V[:-1], delta_t, np.eye(2), V[:-1])
+    up = -l1 * np.cos(X[:, 0]) - l2 * np.cos(X[:, 0] + X[:, 1]) > 0.9 * (l1 + l2)
+    time_index = len(T) - 1
+    for i in range(len(up) - 2, 0, -1):
+        if up[i]:
+            time_index = i
+        else:
+            break
+    swingup_time = T[time_index]
+    return {"swingup_time": swingup_time, "energy": energy, "tau_cost": tau_cost, "tau_smoothness": smoothness,
+            "velocity_cost": velocity_cost, "height_success": swingup_time < T[-1]}
+
+
+@pytest.fixture(scope="module")
+def spong_settings(model):
+    return leaderboard.settings("spong", model.params.as_dict(), sm.simulation.DEFAULT_X0)
+
+
+def test_costs_and_performance_score_are_the_leaderboards(model, spong_settings):
+    st, p = spong_settings, model.params
+    n = round(st.duration / st.dt)
+    run = sm.simulate("energy", duration=n * st.dt, dt=st.dt, x0=st.x0, engine="analytic", feedback="zoh",
+                      torque_limit=st.torque_limit)
+    X = run.x[:n] + np.array([math.pi / 2, 0, 0, 0])  # the leaderboard's coordinates, its N recorded rows
+    U = np.stack([np.zeros(n), run.tau[:n]], -1)
+    want = leaderboard_costs(run.t[:n], X, U, p.l1, p.l2)
+    spec = leaderboard.CostSpec(n_samples=n, dt=st.dt, l1=p.l1, l2=p.l2, height=0.9 * (p.l1 + p.l2))
+    got = leaderboard.costs_of_trajectory(run.x, run.tau, spec)._asdict()
+    assert want["height_success"] and got["height_success"]
+    for k in leaderboard.COST_NAMES:
+        assert got[k] == pytest.approx(want[k], rel=1e-9), k
+    score = 1 - np.mean([np.tanh(np.pi * want[k] / st.normalize[k]) for k in leaderboard.COST_NAMES])
+    assert leaderboard.performance_score(got, st.normalize) == pytest.approx(score, rel=1e-12)
+    # the same costs folded into the batched rollout (float64)
+    online = scoring.evaluate("energy", criteria=(), dtype="float64")
+    for k in leaderboard.COST_NAMES:
+        assert online["costs"][k][0] == pytest.approx(got[k], rel=1e-9), k
+    assert online["performance"][0] == pytest.approx(score, rel=1e-9) and 0.2 < score < 0.9
+
+
+def test_the_profiles_scale_by_dynamic_similarity(model, spong_settings):
+    lb = leaderboard.settings("leaderboard", model.params.as_dict(), (0, 0, 0, 0))
+    assert (lb.dt, lb.duration, lb.torque_limit, lb.normalize) == (0.002, 10.0, 6.0, leaderboard.NORMALIZE)
+    assert lb.x0 == (-math.pi / 2, 0.0, 0.0, 0.0)  # the leaderboard starts at the hanging rest
+    st = spong_settings
+    m, l, t = (2.0 / (0.5234602302310271 + 0.6255677234174437), 3.0 / 0.5, math.sqrt(3.0 / 9.8) / math.sqrt(0.5 / 9.81))
+    assert st.torque_limit == pytest.approx(6.0 * m * l * l / t**2)
+    assert st.normalize["swingup_time"] == pytest.approx(20.0 * t)
+    assert st.normalize["tau_cost"] == pytest.approx(20.0 * (m * l * l / t**2) ** 2 * t)
+    assert st.dt == 0.002 and st.duration == pytest.approx(10.0 * t, abs=st.dt)
+    with pytest.raises(InputError, match="score profile 'drake' unknown"):
+        leaderboard.settings("drake", model.params.as_dict(), (0, 0, 0, 0))
+
+
+def test_a_setting_that_never_swings_up_scores_zero():
+    card = sm.score("userlaws:PASSIVE", profile="leaderboard")
+    assert card.performance == 0.0 and card.robustness == 0.0 and not card.swung_up
+    assert set(card.criteria) == set(scoring.CRITERIA) and all(v == 0.0 for v in card.criteria.values())
+    assert len(card.level_success["model"]) == 210 and card.run["rollouts"] == 723
+
+
+def test_cards_agree_on_analytic_mjx_and_mujoco_c(model):
+    criteria = ("torque_response", "delay", "perturbations")
+    a = scoring.evaluate("energy", criteria=criteria, dtype="float64")
+    mjx = scoring.evaluate("energy", criteria=("delay",), engine="mjx", dtype="float64")
+    assert np.array_equal(a["criteria"]["delay"]["level_success"], mjx["criteria"]["delay"]["level_success"])
+    assert np.allclose([a["costs"][k] for k in leaderboard.COST_NAMES], [mjx["costs"][k] for k in leaderboard.COST_NAMES],
+                       rtol=1e-9)
+    assert 0 < a["robustness"][0] < 1  # some levels pass, some fail
+    p, st = a["plan"], a["settings"]
+    successes = {}
+    for i in (5, 22 + 12, 22 + 21 + 3):  # torque response k = 0.48, delay 12 steps, pulse profile 3
+        plant, dist = scoring.cell_run(p, i, model.params.as_dict())
+        assert not plant
+        run = sm.simulate("energy", duration=round(st.duration / st.dt) * st.dt, dt=st.dt, x0=st.x0,
+                          engine="mujoco", feedback="zoh", torque_limit=a["torque_limit"], disturbances=dist)
+        spec = leaderboard.CostSpec(n_samples=len(run.t) - 1, dt=st.dt, l1=1.0, l2=2.0, height=2.7)
+        successes[i] = bool(leaderboard.costs_of_trajectory(run.x, run.tau, spec).final_success)
+    ok = {i: bool(scoring_cell_success(a, i)) for i in successes}
+    assert successes == ok and len(set(ok.values())) == 2  # both verdicts occur among the three
+
+
+def scoring_cell_success(scores, i):
+    p = scores["plan"]
+    ci, li = p.criterion[i], p.level[i]
+    return scores["criteria"][p.criteria[ci]]["level_success"][0][li] > 0.5
+
+
+def test_score_cli_writes_cards_and_refuses_bad_input(tmp_path):
+    out = tmp_path / "cards"
+    proc = subprocess.run([sys.executable, "-m", "spong_mj.score", "--controller", "energy", "--k3", "40",
+                           "--criteria", "torque_response", "--profile", "leaderboard", "--out", str(out)],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "leaderboard v2" in proc.stdout and "torque_response [%]" in proc.stdout
+    card = json.loads((out / "leaderboard_energy_k1_2_k2_2_k3_40.json").read_text())
+    assert card["version"] == leaderboard.VERSION and card["gains"]["k3"] == 40.0
+    assert (out / "leaderboard_energy_k1_2_k2_2_k3_40.png").stat().st_size > 10_000
+    for args, message in ((["--criteria", "bogus"], "criteria"), (["--kp", "3"], "give --controller too"),
+                          (["--controller", "energy", "--kp", "3"], "kp")):
+        proc = subprocess.run([sys.executable, "-m", "spong_mj.score", *args, "--out", str(out)],
+                              capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_score_map_equals_the_population_scores(tmp_path):
+    out = tmp_path / "m.npz"
+    cmd = [sys.executable, "-m", "spong_mj.sweep", "--controller", "energy", "--k1", "1:3:3", "--k3", "30", "--score", "robustness",
+           "--criteria", "torque_response", "--profile", "leaderboard", "--out", str(out), "--no-progress"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    ds = sm.open_map(out)
+    want = scoring.evaluate(sm.ControllerConfig("energy", k3=30.0), {"k1": [1.0, 2.0, 3.0]},
+                            criteria=["torque_response"], profile="leaderboard")
+    assert np.array_equal(ds["robustness"].values, want["robustness"]) and ds.attrs["score"] == "robustness"
+    assert ds.attrs["axes"] == ["k1"] and ds.attrs["fixed_gains"] == {"k2": 2.0, "k3": 30.0}
+    assert out.with_suffix(".png").exists() and not (tmp_path / "m.npz.partial").exists()
+    bad = subprocess.run(cmd[:-3] + ["--duration", "5", "--out", str(tmp_path / "b.npz")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "does not apply to a score map" in bad.stderr and "Traceback" not in bad.stderr
