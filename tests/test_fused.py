@@ -145,3 +145,62 @@ def test_kernel_lowers_to_a_valid_triton_module(model, monkeypatch, law, feedbac
         shapes = {n: jax.ShapeDtypeStruct((256,), jnp.float32) for n in cells.names()}
         jax.jit(lambda v: fused_cells(runner.cell, v)).trace(shapes).lower(lowering_platforms=("cuda",))
     assert verified == [True]
+
+
+def score_runner(model, kernel, duration, dtype="float32"):
+    """A BatchRunner of the leaderboard plan's cells (every disturbance path, the running costs)."""
+    from spong_mj import leaderboard, scoring
+
+    st = leaderboard.settings("spong", model.params.as_dict(), tuple(X0))
+    plan = scoring.plan(st, model.params.as_dict())
+    n = round(duration / st.dt)
+    costs = leaderboard.CostSpec(n_samples=n, dt=st.dt, l1=1.0, l2=2.0, height=2.7)
+    cells = CellSpec(gains=("k3",), plant=scoring.PLANT_INPUTS, seed=True, disturb=scoring.DISTURB_INPUTS)
+    runner = BatchRunner(model, ControllerConfig.for_law("energy", feedback="zoh", torque_limit=st.torque_limit),
+                         cells, duration=n * st.dt, dt=st.dt, x0=X0, engine="analytic", kernel=kernel, dtype=dtype,
+                         controller_params=model.params, disturbance=plan.disturbance, costs=costs)
+    return runner, plan
+
+
+def test_pallas_kernel_with_every_disturbance_and_the_costs_equals_xla(model):
+    """The score plan's cells (model, noise, torque response, delay, pulses) for 0.3 s: the same
+    verdicts and costs from the interpreted kernel as from jit(vmap), in float64 (in float32, XLA's
+    vectorized log/exp/cos round some last bits differently in a block, and the energy law's
+    switching grows them)."""
+    outs = {}
+    with jax.enable_x64(True):
+        for kernel in ("xla", "pallas"):
+            runner, plan = score_runner(model, kernel, 0.3, "float64")
+            pick = np.r_[0:40, 240:260, 450:470, 660:723]  # some cells of every criterion, 143 (padded)
+            inputs = {k: v[pick] for k, v in plan.inputs.items()}
+            inputs["k3"] = np.full(len(pick), 30.0)
+            outs[kernel] = runner(inputs)
+    for k, v in outs["xla"].items():
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(v, outs["pallas"][k], rtol=1e-9, atol=1e-12, err_msg=k)
+        else:
+            np.testing.assert_array_equal(v, outs["pallas"][k], err_msg=k)
+    assert len(set(np.round(outs["xla"]["energy"], 3))) > 20  # the cells differ
+
+
+def test_the_disturbed_kernel_lowers_to_a_valid_triton_module(model, monkeypatch):
+    from jax._src.pallas.triton import lowering
+
+    from spong_mj.batch import input_dtype
+    from spong_mj.fused import fused_cells
+
+    verified = []
+    lower = lowering.lower_jaxpr_to_triton_module
+
+    def lower_and_verify(*args, **kwargs):
+        result = lower(*args, **kwargs)
+        result.module.operation.verify()
+        verified.append(True)
+        return result
+
+    monkeypatch.setattr(lowering, "lower_jaxpr_to_triton_module", lower_and_verify)
+    with jax.enable_x64(False):
+        runner, _ = score_runner(model, "pallas", 0.01)
+        shapes = {n: jax.ShapeDtypeStruct((256,), input_dtype(n, jnp.float32)) for n in runner.cells.names()}
+        jax.jit(lambda v: fused_cells(runner.cell, v)).trace(shapes).lower(lowering_platforms=("cuda",))
+    assert verified == [True]

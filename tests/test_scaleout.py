@@ -168,3 +168,14 @@ def test_a_store_resumes_only_on_the_same_device_layout(tmp_path):
     assert proc.returncode == 2 and "or number of devices" in proc.stderr, proc.stderr
     proc = sweep([*TINY, "--chunk", "2", "--out", str(out)], env=env_without_x64())  # the same layout: resumes
     assert proc.returncode == 0 and "resuming: " in proc.stdout, proc.stderr
+
+
+def test_commands_take_gpu_memory_on_demand_unless_told():
+    from spong_mj.cli import use_memory_on_demand
+
+    env = {}
+    use_memory_on_demand(env)
+    assert env == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+    env = {"XLA_PYTHON_CLIENT_PREALLOCATE": "true"}
+    use_memory_on_demand(env)
+    assert env == {"XLA_PYTHON_CLIENT_PREALLOCATE": "true"}

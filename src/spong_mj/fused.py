@@ -10,9 +10,11 @@ controller, supervisor and metrics code, on `Vec` states whose components are
 the block's arrays (`spong_mj.xp`).  Memory is touched only to read the mapped
 values and to write the verdicts.
 
-What it runs: cells that map gains and/or plant parameters (scalars per cell),
-without sensing delay or noise; everything else of a cell is a compile-time
-constant.  On CPU the kernel runs in Pallas' interpreter (tests).
+What it runs: cells that map gains, plant parameters and the disturbances of
+`spong_mj.disturb` (scalars per cell; their noise and pulses drawn in the kernel
+from the cell's seed and step, `spong_mj.noise`), not the legacy sensing of
+--obs-noise / --delay (jax.random, an array history); everything else of a cell is a
+compile-time constant.  On CPU the kernel runs in Pallas' interpreter (tests).
 """
 
 from __future__ import annotations

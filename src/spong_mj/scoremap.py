@@ -59,7 +59,7 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     base = config.controller_config({k: float(v[0]) for k, v in axes.items()})
     scorer = Scorer(base, tuple(mapped), profile=profile, criteria=criteria, engine=config.engine,
                     model=model, seed=seed, dtype=config.dtype, torque_limit=torque_limit,
-                    kernel=config.kernel, **({"chunk_cells": chunk_cells} if chunk_cells else {}))
+                    kernel=config.kernel, chunk_cells=chunk_cells or config.chunk)
     shape = tuple(len(axes[k]) for k in mapped)
     grid = np.meshgrid(*[axes[k] for k in mapped], indexing="ij")
     gains = {k: g.ravel() for k, g in zip(mapped, grid)}

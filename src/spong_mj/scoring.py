@@ -45,7 +45,8 @@ class Plan:
     level: np.ndarray  # level index within the criterion (model: parameter * N_LEVELS + level)
     criteria: tuple[str, ...]
     levels: dict[str, np.ndarray]  # the level values shown (model: (10, 21))
-    disturbance: DisturbanceSpec
+    disturbance: DisturbanceSpec  # every criterion's disturbances (a batch of all cells)
+    groups: tuple[tuple[DisturbanceSpec, np.ndarray], ...]  # the cells of each criterion's disturbances
 
     @property
     def n_cells(self) -> int:
@@ -130,12 +131,21 @@ def plan(st: leaderboard.Settings, params: Mapping[str, float], criteria: Sequen
     inputs["seed"] = ((seed * 1_000_003 + np.arange(n, dtype=np.uint64)) % 2**32).astype(np.uint32)
     pulses = Pulses(per_joint=3, gap=1.0 * ft, horizon=st.duration, width=(0.05 * ft, 0.1 * ft),
                     amplitude=(0.5 * torque, 5.0 * torque), joints=(1,))
-    spec = DisturbanceSpec(friction="model" in criteria, motor="model" in criteria,
-                           sensor_noise="velocity_noise" in criteria,
-                           actuator="torque_noise" in criteria or "torque_response" in criteria,
-                           max_delay=int(inputs["delay"].max()), pulses=pulses if "perturbations" in criteria else None)
-    return Plan(settings=st, inputs=inputs, criterion=np.array([r[0] for r in rows]),
-                level=np.array([r[1] for r in rows]), criteria=criteria, levels=levels, disturbance=spec)
+    own = {"model": DisturbanceSpec(friction=True, motor=True), "velocity_noise": DisturbanceSpec(sensor_noise=True),
+           "torque_noise": DisturbanceSpec(actuator=True), "torque_response": DisturbanceSpec(actuator=True),
+           "delay": DisturbanceSpec(max_delay=int(inputs["delay"].max())),
+           "perturbations": DisturbanceSpec(pulses=pulses)}
+    criterion = np.array([r[0] for r in rows])
+    specs = [own["model"] if "model" in criteria else DisturbanceSpec()] + [own[c] for c in criteria]
+    groups: dict[DisturbanceSpec, list[int]] = {}
+    for i, ci in enumerate(criterion):  # the performance run with the model's cells (or alone)
+        groups.setdefault(specs[0 if ci == PERFORMANCE else ci + 1], []).append(i)
+    union = DisturbanceSpec()
+    for spec in groups:
+        union = union.union(spec)
+    return Plan(settings=st, inputs=inputs, criterion=criterion, level=np.array([r[1] for r in rows]),
+                criteria=criteria, levels=levels, disturbance=union,
+                groups=tuple((spec, np.asarray(idx)) for spec, idx in groups.items()))
 
 
 def aggregate(p: Plan, results: Mapping[str, np.ndarray]) -> dict[str, Any]:
@@ -158,12 +168,13 @@ def aggregate(p: Plan, results: Mapping[str, np.ndarray]) -> dict[str, Any]:
 
 class Scorer:
     """The leaderboard scores of settings of one law: `scorer(gains)` with gains[name] (P,) for the
-    gains in `names` (the config's other gains fixed) -> `aggregate`'s dict, run in batches of
-    `per_call` settings (one batch shape, compiled once)."""
+    gains in `names` (the config's other gains fixed) -> `aggregate`'s dict.  Each group of cells
+    with the same disturbances (`Plan.groups`: the delay's history, say, only where the delay is
+    the criterion) is one compiled batch; settings go `per_call` at a time through every group."""
 
     def __init__(self, config, names: Sequence[str] = (), *, profile: str = "spong",
                  criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
-                 dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int = 1 << 17,
+                 dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int | None = None,
                  kernel: str = "auto"):
         from spong_mj.batch import BatchRunner, CellSpec
         from spong_mj.controllers import ControllerConfig
@@ -187,11 +198,17 @@ class Scorer:
         costs = leaderboard.CostSpec(n_samples=n_steps, dt=self.settings.dt, l1=params["l1"], l2=params["l2"],
                                      height=leaderboard.HEIGHT * (params["l1"] + params["l2"]))
         cells = CellSpec(gains=self.names, plant=PLANT_INPUTS, seed=True, disturb=DISTURB_INPUTS)
-        self.runner = BatchRunner(self.model, self.config, cells, duration=n_steps * self.settings.dt,
-                                  dt=self.settings.dt, x0=self.settings.x0, engine=engine, dtype=dtype,
-                                  controller_params=self.model.params, disturbance=self.plan.disturbance,
-                                  costs=costs, kernel=kernel)
+        self.runners = [(BatchRunner(self.model, self.config, cells, duration=n_steps * self.settings.dt,
+                                     dt=self.settings.dt, x0=self.settings.x0, engine=engine, dtype=dtype,
+                                     controller_params=self.model.params, disturbance=spec, costs=costs,
+                                     kernel=kernel), idx) for spec, idx in self.plan.groups]
         self.steps = n_steps
+        if chunk_cells is None:  # as a gain map's batches: 256 cells per CPU, 65,536 per GPU (MJX), 4M (kernel)
+            from spong_mj.gainmap import default_chunk
+
+            runner = self.runners[0][0]
+            chunk_cells = default_chunk(1 << 40, runner.devices[0].platform, len(runner.devices), runner.kernel)
+        self.chunk_cells = chunk_cells
         self.per_call = max(1, chunk_cells // self.plan.n_cells)
 
     def check(self, gains: Mapping[str, np.ndarray]) -> int:
@@ -212,26 +229,32 @@ class Scorer:
 
         gains = {k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()}
         n_settings = self.check(gains)
-        p, per_call = self.plan, min(self.per_call, n_settings)
-        results: dict[str, list] = {}
+        p = self.plan
+        results: dict[str, np.ndarray] = {}
+        done = 0
         with jax.enable_x64(self.dtype == "float64"):
-            for lo in range(0, n_settings, per_call):
-                picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
-                batch = {k: np.tile(v, per_call) for k, v in p.inputs.items()}
-                batch.update({k: np.repeat(gains[k][picks], p.n_cells) for k in self.names})
-                out = self.runner(batch)
-                n = min(per_call, n_settings - lo)
-                for k, v in out.items():
-                    results.setdefault(k, []).append(v[: n * p.n_cells].reshape(n, p.n_cells))
-                if progress:
-                    progress(lo + n, n_settings)
-        return aggregate(p, {k: np.concatenate(v) for k, v in results.items()})
+            for runner, idx in self.runners:
+                per_call = max(1, min(n_settings, self.chunk_cells // len(idx)))
+                for lo in range(0, n_settings, per_call):
+                    picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
+                    batch = {k: np.tile(v[idx], per_call) for k, v in p.inputs.items()}
+                    batch.update({k: np.repeat(gains[k][picks], len(idx)) for k in self.names})
+                    n = min(per_call, n_settings - lo)
+                    for k, v in runner(batch).items():
+                        if k not in results:
+                            results[k] = np.empty((n_settings, p.n_cells), v.dtype)
+                        results[k][lo:lo + n, idx] = v[: n * len(idx)].reshape(n, len(idx))
+                    done += n * len(idx)
+                    if progress:
+                        progress(done // p.n_cells, n_settings)
+        return aggregate(p, results)
 
 
 def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, progress=None, **options) -> dict[str, Any]:
     """The scores of a population: gains[name] (P,) for mapped gains of `config` (a law name or a
     ControllerConfig; its other gains fixed); options: `Scorer`'s (profile 'spong' or 'leaderboard',
-    criteria, engine, model, seed, dtype, torque_limit: default the profile's, chunk_cells).
+    criteria, engine, model, seed, dtype, torque_limit: default the profile's, chunk_cells: cells per
+    batch, kernel).
     Returns {'performance': (P,), 'robustness': (P,), 'costs': {name: (P,)}, 'criteria': {name:
     {'fraction': (P,), 'level_success': (P, levels)}}, and 'plan', 'settings', 'config', 'timing'}."""
     t0 = time.perf_counter()

@@ -50,7 +50,7 @@ import numpy as np
 from spong_mj.controllers import Capture, ControllerConfig
 from spong_mj.errors import InputError
 from spong_mj.laws import Law, describe_parameters, law_spec, resolve_law
-from spong_mj.mapconfig import DEFAULT_X0, DTYPES, ENGINES, axis_values, sweep_config
+from spong_mj.mapconfig import DEFAULT_X0, DTYPES, ENGINES, sweep_config
 from spong_mj.metrics import SuccessRule
 from spong_mj.robustness import DURATIONS, plant_set_values
 
@@ -60,7 +60,6 @@ OBJECTIVES = {
     "performance": "the leaderboard's performance score (spong_mj.scoring; maximised)",
     "robustness": "the leaderboard's robustness score (spong_mj.scoring; maximised)",
 }
-MAXIMISED = ("capture_rate", "performance", "robustness")
 DEFAULT_VARY = (("m2", 10.0, 3), ("lc2", 10.0, 3), ("I2", 20.0, 3))  # the robustness ranking's plant set
 PENALTY = 1e6  # loss of a candidate that misses min_capture_rate, plus its shortfall
 OPEN_BOUND = 1e-3  # an open declared bound used as a search bound is approached to this share of the range
@@ -199,10 +198,13 @@ class TuneConfig:
         if not (isinstance(self.min_capture_rate, (int, float)) and 0 <= self.min_capture_rate <= 1):
             raise InputError(f"--min-capture-rate must lie in [0, 1] (a share of the plant set),"
                              f" got {self.min_capture_rate!r}")
-        # the plant set, the run and the controller, checked by the sweep's one set of checks
+        # the plant set, the run and the controller: checked (and vary, plant_set, x0 normalized) by the sweep's
+        # one set of checks
         map_config = sweep_config(law, vary=self.vary, plant_set=self.plant_set, torque_limit=self.torque_limit,
                                   duration=self.duration, dt=self.dt, x0=self.x0, capture=self.capture,
                                   feedback=self.feedback, engine=self.engine, dtype=self.dtype)
+        for name in ("vary", "plant_set", "x0"):
+            object.__setattr__(self, name, getattr(map_config, name))
         self.controller_config()
         object.__setattr__(self, "_space", search_space(law, {n: (lo, hi) for n, lo, hi in self.ranges},
                                                           dict(self.fixed)))
@@ -259,8 +261,9 @@ def _pair(name, value) -> tuple[float, float]:
 
 
 def tune_config(controller: "str | Law" = "pfl1", **options) -> TuneConfig:
-    """A checked TuneConfig from keywords (those of `TuneConfig`; ranges and fixed as mappings, vary as
-    NAME -> (PCT, N) or triples, plant_set as NAME -> value, x0 a sequence).  None means the default."""
+    """A checked TuneConfig from keywords (those of `TuneConfig`; ranges NAME -> (LO, HI), fixed NAME ->
+    value, vary NAME -> (PCT, N) or (NAME, PCT, N) triples, plant_set NAME -> value, x0 a sequence).
+    None means the default."""
     options = {k: v for k, v in options.items() if v is not None}
     unknown = sorted(set(options) - {f.name for f in dataclasses.fields(TuneConfig)})
     if unknown:
@@ -270,15 +273,9 @@ def tune_config(controller: "str | Law" = "pfl1", **options) -> TuneConfig:
             raise InputError(f"ranges: expected a mapping NAME -> (LO, HI), got {options['ranges']!r}")
         options["ranges"] = tuple((str(k), *_pair(k, v)) for k, v in options["ranges"].items())
     if "fixed" in options:
-        options["fixed"] = tuple(dict(options["fixed"]).items())
-    if "plant_set" in options:
-        options["plant_set"] = tuple((str(k), float(v)) for k, v in dict(options["plant_set"]).items())
-    if "vary" in options:
-        v = options["vary"]
-        items = [(k, *p) for k, p in v.items()] if isinstance(v, Mapping) else list(v)
-        options["vary"] = tuple((str(n), float(p), int(k)) for n, p, k in items)
-    if "x0" in options:
-        options["x0"] = axis_values(options["x0"], "x0")
+        if not isinstance(options["fixed"], Mapping):
+            raise InputError(f"fixed: expected a mapping NAME -> value, got {options['fixed']!r}")
+        options["fixed"] = tuple((str(k), v if isinstance(v, str) else float(v)) for k, v in options["fixed"].items())
     return TuneConfig(controller=controller, **options)
 
 
@@ -364,8 +361,8 @@ class TuneResult:
     value: the objective's value of the best candidate (capture_rate a share, time [s], scores in
     [0, 1]); feasible: it meets min_capture_rate.  history: one record per generation (batch):
     restart, population size, evaluations so far, the candidates' gains, values and losses, best /
-    median of the generation and best so far.  stop: why the run ended ('budget', 'restarts',
-    'generations').  verification: the winner re-run on MuJoCo C and MJX over the plant set.
+    median of the generation and best so far.  runs: CMA-ES runs (the first and its restarts).
+    stop: why the run ended ('budget', 'restarts', 'generations').  verification: the winner re-run on MuJoCo C and MJX over the plant set.
     files: what was written (name -> path).
     """
 
@@ -379,7 +376,7 @@ class TuneResult:
     peak_torque: float
     evaluations: int
     generations: int
-    restarts: int
+    runs: int
     stop: str
     wall_s: float
     history: list[dict]
@@ -487,6 +484,29 @@ def _precision(dtype: str):
         yield
 
 
+def _generation(config: TuneConfig, state: dict, opt, evaluator: Evaluator) -> dict:
+    """One generation: ask (sampler reseeded from (seed, restart, generation)), evaluate as one batch, tell;
+    a restart when cmaes stops or `patience` generations bring no improvement.  Updates `state` (the
+    next optimizer serialized in it) and returns the generation's record."""
+    opt.reseed_rng(_seed(config, state["restart"], opt.generation + 1))
+    units = np.array([opt.ask() for _ in range(opt.population_size)])
+    ev = evaluator(np.stack([dim.value(units[:, i]) for i, dim in enumerate(config.space)], 1))
+    opt.tell(list(zip(units, ev["loss"].tolist())))
+    state["evaluations"] += len(units)
+    record = _record(config, state, units, ev, state["restart"], opt.generation)
+    state["history"].append(record)
+    if min(record["loss"]) < state["restart_best"] - 1e-12:
+        state["restart_best"], state["stall"] = min(record["loss"]), 0
+    else:
+        state["stall"] += 1
+    if opt.should_stop() or state["stall"] >= config.patience:
+        state["restart"] += 1
+        opt = _optimizer(config, state["restart"])
+        state.update(stall=0, restart_best=math.inf)
+    state["optimizer"] = pickle.dumps(opt)
+    return record
+
+
 def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evaluations: int = 2000,
          max_generations: int | None = None, max_restarts: int = 8, out: str | Path | None = None,
          force: bool = False, verify: bool = True, map_path: str | Path | None = None,
@@ -537,31 +557,13 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
                 break
             t_gen = time.perf_counter()
             evaluator = evaluator or Evaluator(config, model)
-            opt.reseed_rng(_seed(config, state["restart"], opt.generation + 1))
-            units = np.array([opt.ask() for _ in range(opt.population_size)])
-            gains = np.stack([dim.value(units[:, i]) for i, dim in enumerate(config.space)], 1)
-            ev = evaluator(gains)
-            opt.tell(list(zip(units, ev["loss"].tolist())))
-            state["evaluations"] += len(units)
-            record = _record(config, state, units, ev, state["restart"], opt.generation)
-            state["history"].append(record)
-            if min(record["loss"]) < state["restart_best"] - 1e-12:
-                state["restart_best"], state["stall"] = min(record["loss"]), 0
-            else:
-                state["stall"] += 1
-            if opt.should_stop() or state["stall"] >= config.patience:
-                state["restart"] += 1
-                opt = _optimizer(config, state["restart"])
-                state.update(stall=0, restart_best=math.inf)
-            state["optimizer"] = pickle.dumps(opt)
+            record = _generation(config, state, opt, evaluator)
             state["wall_s"] += time.perf_counter() - t_gen
             if folder is not None:
                 _save_checkpoint(folder / "checkpoint.pkl", state)
             if progress:
                 progress({**record, "wall_s": state["wall_s"]})
-        best = state["best"] if state["history"] else None
-        if best is None:
-            raise InputError(f"no generation ran: the budget of {max_evaluations} evaluations is spent")
+        best = state["best"]  # max_evaluations >= the first population: a generation ran
         winner = _winner(config, best)
         verification = None
         if verify:
@@ -574,7 +576,7 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
     result = TuneResult(method="cma-es", config=config, gains=winner, value=best["value"],
                         feasible=best["violation"] == 0, capture_rate=best["capture_rate"], mean_time=best["mean_time"],
                         peak_torque=best["peak_torque"], evaluations=state["evaluations"],
-                        generations=len(state["history"]), restarts=state["history"][-1]["restart"] + 1, stop=stop,
+                        generations=len(state["history"]), runs=state["history"][-1]["restart"] + 1, stop=stop,
                         wall_s=state["wall_s"],
                         history=state["history"], verification=verification)
     return write_outputs(result, folder, gain_map) if folder is not None else result
@@ -608,14 +610,20 @@ def random_search(controller: "str | Law | TuneConfig" = "pfl1", *, evaluations:
     return TuneResult(method="random", config=config, gains=_winner(config, best),
                       value=best["value"], feasible=best["violation"] == 0, capture_rate=best["capture_rate"],
                       mean_time=best["mean_time"], peak_torque=best["peak_torque"], evaluations=state["evaluations"],
-                      generations=len(state["history"]), restarts=1, stop="budget", wall_s=time.perf_counter() - t0,
+                      generations=len(state["history"]), runs=1, stop="budget", wall_s=time.perf_counter() - t0,
                       history=state["history"])
 
 
 def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: list | None = None) -> dict:
-    """The winner over the plant set on MuJoCo C (one rollout per plant) and on MJX (one batch), both float64:
+    """The winner over the plant set on MJX (one batch) and on MuJoCo C (one rollout per plant), both float64:
     per engine the share captured and the per-plant verdicts (a capture after max_time does not count),
-    and how many plants agree with the tuning engine's verdicts `tuned` (where the plant set ran)."""
+    and how many plants agree with the tuning engine's verdicts `tuned` (where the plant set ran).
+
+    MJX runs what the tuner ran, the controller keeping the nominal model on every plant.  spong_mj's
+    MuJoCo C loop computes the PFL torque from the simulated plant's own mass matrix and bias forces
+    (only K, S and the energy come from the nominal model), so it is the same controller on the nominal
+    plant and a controller that knows the plant on the others: out['mujoco']['nominal_plant'] marks
+    which plants are the nominal one."""
     from spong_mj.batch import BatchRunner, CellSpec
     from spong_mj.model import load_model
     from spong_mj.rollout import simulate
@@ -631,7 +639,9 @@ def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: 
         v = simulate(plant, controller, np.asarray(config.x0), config.duration, config.dt, engine="mujoco",
                      rule=config.rule, controller_params=model.params).verdict
         c_verdicts.append(bool(v.captured) and float(v.t_capture) <= config.max_time)
-    out["mujoco"] = {"captured": c_verdicts, "wall_s": time.perf_counter() - t0}
+    nominal = [all(math.isclose(float(v[i]), getattr(model.params, k)) for k, v in plants.items()) for i in range(n)]
+    out["mujoco"] = {"captured": c_verdicts, "nominal_plant": nominal, "wall_s": time.perf_counter() - t0,
+                     "torque_from": "the simulated plant's own M and bias (K, S, energy: nominal model)"}
     t0 = time.perf_counter()
     with _precision("float64"):
         runner = BatchRunner(model, controller, CellSpec(gains=config.names(), plant=tuple(plants)),

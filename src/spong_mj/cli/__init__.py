@@ -55,10 +55,18 @@ def use_host_devices(environ=os.environ) -> None:
     environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
 
 
+def use_memory_on_demand(environ=os.environ) -> None:
+    """Let JAX take GPU memory as it needs it (XLA_PYTHON_CLIENT_PREALLOCATE=false) unless the user
+    chose: preallocating 75 % of a GPU's memory cost about 3 s of every command's start on one H200
+    (139 GiB; 4.6 s -> 0.3 s from `import jax` to the first transfer), more than any map needs."""
+    environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+
 def run(prog: str, main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
-    """Run a CLI main (the entry point's set-up: CPU devices, see use_host_devices): InputError ->
-    'prog: error: ...' and exit 2; Ctrl-C -> exit 130."""
+    """Run a CLI main (the entry point's set-up: CPU devices, see use_host_devices; GPU memory on
+    demand, use_memory_on_demand): InputError -> 'prog: error: ...' and exit 2; Ctrl-C -> exit 130."""
     use_host_devices()
+    use_memory_on_demand()
     try:
         return int(main(argv) or 0)
     except InputError as exc:

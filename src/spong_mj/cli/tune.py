@@ -53,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.tune import OBJECTIVES
 
     parser = Parser(prog="python -m spong_mj.tune", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    g = parser.add_argument_group("what is tuned")
+    g = parser.add_argument_group("what is tuned", "a gain given a value (--kd 6, --gain NAME=VALUE) is held there;"
+                                                   " the law's other gains are tuned")
     g.add_argument("--controller", default="pfl1", metavar="LAW",
                    help="pfl1, pfl2, energy or a law of your own MODULE:NAME (default pfl1)")
     add_law_args(g)
@@ -71,7 +72,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     g.add_argument("--max-time", type=positive_float, default=math.inf, help="a capture after this [s] does not count")
     g.add_argument("--min-capture-rate", type=nonnegative_float, default=0.0,
                    help="the least share of the plant set the winner must capture (0..1, default 0)")
-    g.add_argument("--profile", default="spong", help="settings profile of the scores (default spong)")
+    g.add_argument("--profile", default="spong", help="settings profile of the scores: spong or leaderboard"
+                                                       " (default spong)")
+    g.add_argument("--criteria", default=None, metavar="A,B",
+                   help="the robustness score's criteria (default all: model, velocity_noise, torque_noise,"
+                        " torque_response, delay, perturbations)")
     g = parser.add_argument_group("simulation")
     g.add_argument("--duration", type=positive_float, default=None,
                    help="seconds per rollout (default: the robustness ranking's for the law, else 20)")
@@ -115,7 +120,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         max_time=args.max_time, min_capture_rate=args.min_capture_rate, duration=args.duration, dt=args.dt,
         x0=None if args.x0 is None else tuple(parse_state(args.x0)), capture=args.capture, feedback=args.feedback,
         engine=args.engine, dtype=args.dtype, population=args.population, sigma0=args.sigma0,
-        patience=args.patience, seed=args.seed, profile=args.profile)
+        patience=args.patience, seed=args.seed, profile=args.profile,
+        criteria=None if args.criteria is None else tuple(c.strip() for c in args.criteria.split(",")))
     out = args.out or f"runs/tune_{law.name}_{args.objective}"
     check_writable(f"{out}/result.json", (".json",))
     model = load_model_from_args(args)
@@ -126,10 +132,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f" {r['population']}): best {r['best']:.4g}, median {r['median']:.4g}, best so far"
                   f" {r['best_so_far']:.4g}; {r['evaluations']} evaluated, {r['wall_s']:.0f} s", flush=True)
 
-    result = tune(args.controller, model=model,
-                  max_evaluations=args.evaluations, max_generations=args.max_generations, max_restarts=args.restarts,
-                  out=out, force=args.force, verify=not args.no_verify, map_path=args.map, progress=progress,
-                  **options)
+    try:
+        result = tune(args.controller, model=model, max_evaluations=args.evaluations,
+                      max_generations=args.max_generations, max_restarts=args.restarts, out=out, force=args.force,
+                      verify=not args.no_verify, map_path=args.map, progress=progress, **options)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"the finished generations are kept in {out}: the same command resumes there\n")
+        raise
     print(summary(result))
     return 0 if result.feasible else 1
 
@@ -137,16 +146,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 def summary(result) -> str:
     """What was tuned, the winner with its figures and verification, and the files written."""
     c = result.config
-    pct = lambda v: "-" if v is None or v != v else f"{100 * v:.0f} %"  # noqa: E731
-    num = lambda v, unit="": "-" if v is None or v != v else f"{v:.4g}{unit}"  # noqa: E731
+    pct = lambda v: "-" if v is None or math.isnan(v) else f"{100 * v:.0f} %"  # noqa: E731
+    num = lambda v, unit="": "-" if v is None or math.isnan(v) else f"{v:.4g}{unit}"  # noqa: E731
     plants = ", ".join(f"{n} x (1 ± {p:g} %), {k} values" for n, p, k in c.vary) or "nominal plant"
     lines = [f"{c.controller_config(result.gains).describe()}",
              f"objective {c.objective}; plants: {plants}{'; ' + ', '.join(f'{k}={v:g}' for k, v in c.plant_set) if c.plant_set else ''};"
              f" {c.duration:g} s rollouts on {c.engine} ({c.dtype})"
              + (f"; captures after {c.max_time:g} s do not count" if math.isfinite(c.max_time) else "")
              + (f"; at least {pct(c.min_capture_rate)} of the plants" if c.min_capture_rate else ""),
-             f"{result.evaluations} gain settings evaluated in {result.generations} generations, {result.restarts}"
-             f" restart(s), {result.wall_s:.0f} s; stopped: {result.stop}",
+             f"{result.evaluations} gain settings evaluated in {result.generations} generations of {result.runs}"
+             f" CMA-ES run(s) (IPOP restarts), {result.wall_s:.0f} s; stopped: {result.stop}",
              table(["gain", "search range", "best"],
                    [[d.name, f"{d.lo:.4g} .. {d.hi:.4g}{' (log)' if d.log else ''}", f"{result.gains[d.name]:.5g}"]
                     for d in c.space]),
@@ -156,11 +165,13 @@ def summary(result) -> str:
         lines.append(f"NO evaluated setting captured at least {pct(c.min_capture_rate)} of the plants")
     v = result.verification
     if v:
-        lines.append("verification of the winner over the plant set: " + "; ".join(
-            f"{name} {pct(v[key]['capture_rate'])} captured"
-            + (f" ({v[key]['agree_with_tuning']} of {v['n_plants']} verdicts as on {v['tuning_engine']})"
-               if "agree_with_tuning" in v[key] else "")
-            for key, name in (("mujoco", "MuJoCo C"), ("mjx", "MJX"))))
+        agree = lambda key: (f" ({v[key]['agree_with_tuning']} of {v['n_plants']} verdicts as on {v['tuning_engine']})"  # noqa: E731
+                             if "agree_with_tuning" in v[key] else "")
+        nominal = [cap for cap, nom in zip(v["mujoco"]["captured"], v["mujoco"]["nominal_plant"]) if nom]
+        lines.append(f"verification of the winner over the plant set (float64): MJX {pct(v['mjx']['capture_rate'])}"
+                     f" captured{agree('mjx')}; MuJoCo C {pct(v['mujoco']['capture_rate'])}{agree('mujoco')}, its torque"
+                     " from each plant's own M and bias"
+                     + (f" (the nominal plant: {'captured' if nominal[0] else 'NOT captured'})" if nominal else ""))
     if result.files:
         lines.append("wrote " + ", ".join(result.files.values()))
     return "\n".join(lines)
