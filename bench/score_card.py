@@ -64,7 +64,7 @@ def main() -> int:
         ci, li = p.criterion[i], p.level[i]
         if p.criteria[ci] not in ("velocity_noise", "torque_noise"):  # one run per level: its verdict is stored
             checked += 1
-            agree += ok == (scores["criteria"][p.criteria[ci]]["level_success"][0][li] > 0.5)
+            agree += int(ok == (scores["criteria"][p.criteria[ci]]["level_success"][0][li] > 0.5))
     per_run = float(np.mean(times))
     serial_s = per_run * p.n_cells
     print(f"serial on MuJoCo C: {len(times)} sampled runs, {per_run:.2f} s each -> {serial_s:.0f} s for the"
@@ -75,7 +75,7 @@ def main() -> int:
               "serial_per_run_s": per_run, "serial_card_s_estimated": serial_s, "serial_sample": len(times),
               "serial_checked": checked, "serial_agree": agree, "card": {k: card[k] for k in ("performance", "robustness", "criteria")}}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(report, indent=1))
+    Path(args.out).write_text(json.dumps(report, indent=1, default=float))
     print(f"wrote {args.out}")
     return 0
 

@@ -25,7 +25,8 @@ LEVEL_UNITS = {"velocity_noise": "rad/s", "torque_noise": "N m", "torque_respons
 @dataclasses.dataclass(frozen=True)
 class ScoreCard:
     """One setting's scores.  costs: the performance run's five costs; terms: tanh(pi c / n) of each;
-    criteria: name -> share of levels passed; level_success: name -> success share per level."""
+    criteria: name -> share of levels passed; level_success: name -> success share per level;
+    run: engine, dtype, seed, runs, and batch_wall_s (the batch of all its law's settings)."""
 
     label: str
     law: str
@@ -60,7 +61,7 @@ def cards_from(scores: dict, labels: Sequence[str]) -> list[ScoreCard]:
                 "x0": list(st.x0), "normalize": st.normalize, "similarity_factors": dict(zip(
                     ("mass", "length", "time", "torque"), st.factors)), "criteria": list(p.criteria)}
     run = {"engine": scores["engine"], "dtype": scores["dtype"], "seed": scores["seed"], "feedback": "zoh",
-           "integrator": "RK4", "rollouts": p.n_cells, "wall_s_all_settings": scores["timing"]["wall_s"]}
+           "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores["timing"]["wall_s"]}
     levels = {k: np.asarray(v).tolist() for k, v in p.levels.items()}
     cards = []
     for i, label in enumerate(labels):

@@ -62,6 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
+    import time
+
+    t0 = time.perf_counter()
     cards = score_cards(settings, profile=args.profile, criteria=criteria, engine=args.engine, dtype=args.dtype,
                         model=load_model_from_args(args), seed=args.seed, torque_limit=args.torque_limit)
     written = []
@@ -77,8 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{leaderboard.VERSION}; profile {args.profile}: dt {st['dt']:g} s, {st['duration']:g} s,"
               f" |tau| <= {st['torque_limit']:g} N m, {args.engine} engine, seed {args.seed}")
         print(card_table(cards))
-        print(f"wall {cards[0].run['wall_s_all_settings']:.1f} s for the last law's batch"
-              f" ({cards[0].run['rollouts']} runs per setting)")
+        print(f"wall {time.perf_counter() - t0:.1f} s for {len(cards)} setting(s), {cards[0].run['rollouts']} runs each")
         print(f"wrote {len(written)} files under {out}/")
     return 0
 
