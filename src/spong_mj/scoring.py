@@ -198,10 +198,13 @@ class Scorer:
         costs = leaderboard.CostSpec(n_samples=n_steps, dt=self.settings.dt, l1=params["l1"], l2=params["l2"],
                                      height=leaderboard.HEIGHT * (params["l1"] + params["l2"]))
         cells = CellSpec(gains=self.names, plant=PLANT_INPUTS, seed=True, disturb=DISTURB_INPUTS)
-        self.runners = [(BatchRunner(self.model, self.config, cells, duration=n_steps * self.settings.dt,
-                                     dt=self.settings.dt, x0=self.settings.x0, engine=engine, dtype=dtype,
-                                     controller_params=self.model.params, disturbance=spec, costs=costs,
-                                     kernel=kernel), idx) for spec, idx in self.plan.groups]
+        import jax
+
+        with jax.enable_x64(dtype == "float64"):
+            self.runners = [(BatchRunner(self.model, self.config, cells, duration=n_steps * self.settings.dt,
+                                         dt=self.settings.dt, x0=self.settings.x0, engine=engine, dtype=dtype,
+                                         controller_params=self.model.params, disturbance=spec, costs=costs,
+                                         kernel=kernel), idx) for spec, idx in self.plan.groups]
         self.steps = n_steps
         if chunk_cells is None:  # as a gain map's batches: 256 cells per CPU, 65,536 per GPU (MJX), 4M (kernel)
             from spong_mj.gainmap import default_chunk
