@@ -11,7 +11,8 @@ import pytest
 
 import spong_mj as sm
 from spong_mj.errors import InputError
-from spong_mj.tune import random_search, search_space, tune, tune_config
+from spong_mj.tuneconfig import search_space, tune_config
+from spong_mj.tuning import random_search, tune
 
 # Sigma1 on the nominal plant, time to capture (uncaptured = 6 s): a small objective with a known optimum
 SMALL = dict(objective="time", vary=(), ranges={"kp": (10.0, 48.0), "kd": (2.0, 14.0)}, duration=6.0,
@@ -124,6 +125,13 @@ def test_search_space_scales():
     pfl2 = search_space(sm.PFL2)  # unbounded declared ranges: a decade either side of the default, log-scaled
     assert [d.name for d in pfl2] == ["kp", "kd", "alpha"] and all(d.log for d in pfl2)
     assert [v for d in pfl2 for v in (d.lo, d.hi)] == pytest.approx([10.0, 1000.0, 0.6, 60.0, 0.052, 5.2])
+    own = sm.Law(name="own", torque=lambda M, b, x, g, nominal: 0.0 * x[..., 0],
+                 gains=(sm.Gain("a", 0.5, hi=1.0), sm.Gain("b", 3.0), sm.Gain("c", 0.0, lo=-1.0, hi=1.0, closed_lo=True)))
+    a, b, c = search_space(own)  # (0, 1] approached to 0.1 % of the range, linear; (0, inf) a decade each way, log
+    assert (a.lo, a.hi, a.log) == (pytest.approx(1e-3), 1.0, False) and (b.lo, b.hi, b.log) == (0.3, 30.0, True)
+    assert (c.lo, c.hi, c.log) == (-1.0, 1.0, False)
+    with pytest.raises(InputError, match="give --range"):
+        search_space(sm.Law(name="zero", torque=own.torque, gains=(sm.Gain("z", 0.0, closed_lo=True),)))
     kp = search_space(sm.PFL1, {"kp": (10.0, 48.0)}, {"kd": 8.0})
     assert len(kp) == 1 and not kp[0].log
     assert kp[0].value(kp[0].unit(23.5)) == pytest.approx(23.5)
@@ -147,7 +155,7 @@ def test_cli_score_objective_with_a_capture_constraint_and_verification(tmp_path
     out = tmp_path / "cli"
     args = ["--controller", "energy", "--objective", "robustness", "--criteria", "torque_response", "--nominal",
             "--min-capture-rate", "1", "--range", "k1=1.5:2.5", "--range", "k2=1.5:2.5", "--range", "k3=25:35",
-            "--population", "4", "--evaluations", "4", "--out", str(out), "--no-compile-cache"]
+            "--population", "4", "--max-evaluations", "4", "--out", str(out), "--no-compile-cache"]
     assert run("spong_mj.tune", main, args) == 0
     text = capsys.readouterr().out
     assert "4 gain settings evaluated in 1 generations of 1 CMA-ES run" in text and "verification of the winner" in text

@@ -16,6 +16,9 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - leaderboard scores: `score(controller, kp=..., profile="spong")` -> ScoreCard; `score_cards`,
   `score_population` (a population's scores in one batch); disturbances: `Disturbances`, `Pulses`
   (simulate(..., disturbances=...));
+- gain tuning: `tune(controller, objective="capture_rate", torque_limit=..., max_evaluations=...)`
+  -> TuneResult (CMA-ES, a population per batch, IPOP restarts, resumable `out=` folder);
+  `tune_config`, `TuneConfig`, `random_search` (the baseline at equal evaluations);
 - videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`;
 - settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`.
 """
@@ -47,6 +50,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.scorecard", name) for name in ("score", "score_cards", "ScoreCard")},
     "score_population": ("spong_mj.scoring", "evaluate"),
     **{name: ("spong_mj.disturb", name) for name in ("Disturbances", "Pulses")},
+    **{name: ("spong_mj.tuning", name) for name in ("tune", "TuneResult", "random_search")},
+    **{name: ("spong_mj.tuneconfig", name) for name in ("tune_config", "TuneConfig")},
     "validation_report": ("spong_mj.validate", "report"),
     **{name: ("spong_mj.video", name) for name in ("render", "use_offscreen_gl")},
     "InputError": ("spong_mj.errors", "InputError"),

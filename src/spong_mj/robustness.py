@@ -20,6 +20,7 @@ from spong_mj.errors import InputError
 from spong_mj.metrics import SuccessRule
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
+DEFAULT_VARY = (("m2", 10.0, 3), ("lc2", 10.0, 3), ("I2", 20.0, 3))  # the ranking's plant set: m2, lc2 ±10 %, I2 ±20 %
 
 
 def candidates(map_path: str | None) -> list[tuple[str, str, dict]]:

@@ -15,6 +15,7 @@ COMMANDS = {
     "basin": "the LQR's basin of attraction",
     "robustness": "gain sets ranked by the share of perturbed plants they capture",
     "score": "leaderboard score cards (performance, robustness) of controller settings",
+    "tune": "CMA-ES tuning of a law's gains, a whole population per batch (resumable)",
 }
 
 

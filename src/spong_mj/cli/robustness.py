@@ -75,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.delay < 0:
         raise InputError(f"--delay must be >= 0 steps, got {args.delay}")
     feedback = args.feedback or ("zoh" if (args.obs_noise or args.delay) else "continuous")
-    varies = [parse_vary(v) for v in (args.vary or ["m2=±10:3", "lc2=±10:3", "I2=±20:3"])]
+    varies = [parse_vary(v) for v in args.vary] if args.vary else list(robustness.DEFAULT_VARY)
     model = load_model_from_args(args)
     plant_set = dict(parse_assignment(s) for s in args.plant_set)
     plants = robustness.plant_set_values(model, varies, plant_set)

@@ -50,7 +50,7 @@ def parse_range(text: str) -> tuple[str, tuple[float, float]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.tune import OBJECTIVES
+    from spong_mj.tuneconfig import OBJECTIVES
 
     parser = Parser(prog="python -m spong_mj.tune", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
     g = parser.add_argument_group("what is tuned", "a gain given a value (--kd 6, --gain NAME=VALUE) is held there;"
@@ -89,9 +89,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     g.add_argument("--sigma0", type=positive_float, default=0.3, help="initial step, a share of the search box (0.3)")
     g.add_argument("--patience", type=positive_int, default=20,
                    help="generations without improvement that end a restart (default 20)")
-    g.add_argument("--evaluations", type=positive_int, default=2000, help="budget of gain settings (default 2000)")
+    g.add_argument("--max-evaluations", type=positive_int, default=2000,
+                   help="budget: gain settings evaluated, each over the whole plant set (default 2000)")
     g.add_argument("--max-generations", type=positive_int, default=None, help="stop after this many generations")
-    g.add_argument("--restarts", type=int, default=8, help="most restarts after the first run (default 8)")
+    g.add_argument("--max-restarts", type=int, default=8, help="most restarts after the first run (default 8)")
     g.add_argument("--seed", type=int, default=0)
     g = parser.add_argument_group("output")
     g.add_argument("--out", default=None, help="output folder (default runs/tune_LAW_OBJECTIVE)")
@@ -108,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     use_compile_cache(not args.no_compile_cache)
     from spong_mj.laws import resolve_law
     from spong_mj.results import check_writable
-    from spong_mj.tune import tune
+    from spong_mj.tuning import tune
 
     law = resolve_law(args.controller)
     if args.nominal and args.vary:
@@ -133,8 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f" {r['best_so_far']:.4g}; {r['evaluations']} evaluated, {r['wall_s']:.0f} s", flush=True)
 
     try:
-        result = tune(args.controller, model=model, max_evaluations=args.evaluations,
-                      max_generations=args.max_generations, max_restarts=args.restarts, out=out, force=args.force,
+        result = tune(args.controller, model=model, max_evaluations=args.max_evaluations,
+                      max_generations=args.max_generations, max_restarts=args.max_restarts, out=out, force=args.force,
                       verify=not args.no_verify, map_path=args.map, progress=progress, **options)
     except KeyboardInterrupt:
         sys.stderr.write(f"the finished generations are kept in {out}: the same command resumes there\n")
