@@ -23,8 +23,11 @@ print('prealloc $pre: import jax %.2f s, devices %.2f s, first transfer %.2f s' 
 python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
 timed analytic_cold python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --out a.npz
 timed analytic_warm python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --force --out a.npz
-timed analytic_warm_noprealloc env XLA_PYTHON_CLIENT_PREALLOCATE=false python3 -m spong_mj.sweep --preset large \
+timed analytic_warm_prealloc env XLA_PYTHON_CLIENT_PREALLOCATE=true python3 -m spong_mj.sweep --preset large \
   --engine analytic --no-progress --force --out a.npz
+timed mjx_cold env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --out m.npz
+timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --force \
+  --out m.npz
 # issue 5/7: score cards, score maps (fused kernel), MJX with disturbances
 timed cards python3 -m spong_mj.score --out cards
 cat /tmp/run/cards.log | head -12
@@ -36,13 +39,11 @@ timed map_energy_32_xla python3 -m spong_mj.sweep --controller energy --k1 0.25:
   --score robustness --kernel xla --no-progress --out energy32_xla.npz
 timed map_energy_32_pallas python3 -m spong_mj.sweep --controller energy --k1 0.25:4:32 --k3 5:60:32 --k2 2 \
   --score robustness --no-progress --out energy32_pallas.npz
-timed map_energy_8_mjx python3 -m spong_mj.sweep --controller energy --k1 0.25:4:8 --k3 5:60:8 --k2 2 \
-  --score robustness --engine mjx --no-progress --out energy8_mjx.npz
 python3 - "$OUT" <<'PY'
 import json, sys, numpy as np, spong_mj as sm
 out = sys.argv[1]
 rows = {}
-for name in ("pfl1_robustness", "energy_robustness", "energy32_xla", "energy32_pallas", "energy8_mjx"):
+for name in ("pfl1_robustness", "energy_robustness", "energy32_xla", "energy32_pallas"):
     try:
         ds = sm.open_map(f"/tmp/run/{name}.npz")
     except Exception as exc:
