@@ -91,11 +91,6 @@ class DisturbanceSpec(NamedTuple):
 
 NO_DISTURBANCE = DisturbanceSpec()
 
-# per-cell values: names a batch can map (besides the seed); defaults = off
-VALUE_DEFAULTS = {"b1": 0.0, "b2": 0.0, "cf1": 0.0, "cf2": 0.0, "Ir": 0.0, "position_noise": 0.0,
-                  "velocity_noise": 0.0, "torque_noise": 0.0, "torque_response": 1.0, "delay": 0, "pulses": 0.0}
-
-
 class DisturbanceValues(NamedTuple):
     """One cell's disturbance values (scalars; blocks of cells in the fused kernel)."""
 
@@ -111,6 +106,10 @@ class DisturbanceValues(NamedTuple):
     delay: object = 0  # steps
     pulses: object = 0.0  # 1: the cell's pulses act, 0: none
     seed: object = 0
+
+
+# per-cell values: names a batch can map (besides the seed), with their defaults (off)
+VALUE_DEFAULTS = {k: v for k, v in DisturbanceValues()._asdict().items() if k != "seed"}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
