@@ -62,8 +62,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
+    import sys
     import time
 
+    sys.stderr.write(f"scoring {len(settings)} setting(s), each 1 + the criteria's runs, on the {args.engine} engine"
+                     " (one compiled batch per law and disturbance group: a minute or so on a CPU) ...\n")
     t0 = time.perf_counter()
     cards = score_cards(settings, profile=args.profile, criteria=criteria, engine=args.engine, dtype=args.dtype,
                         model=load_model_from_args(args), seed=args.seed, torque_limit=args.torque_limit)
