@@ -119,6 +119,7 @@ def test_score_cli_writes_cards_and_refuses_bad_input(tmp_path):
     assert "leaderboard v2" in proc.stdout and "torque_response [%]" in proc.stdout
     card = json.loads((out / "leaderboard_energy_k1_2_k2_2_k3_40.json").read_text())
     assert card["version"] == leaderboard.VERSION and card["gains"]["k3"] == 40.0
+    assert sm.ScoreCard.from_dict(card).as_dict() == card
     assert (out / "leaderboard_energy_k1_2_k2_2_k3_40.png").stat().st_size > 10_000
     for args, message in ((["--criteria", "bogus"], "criteria"), (["--kp", "3"], "give --controller too"),
                           (["--controller", "energy", "--kp", "3"], "kp")):

@@ -45,6 +45,11 @@ class ScoreCard:
     def as_dict(self) -> dict[str, Any]:
         return {"version": leaderboard.VERSION, **dataclasses.asdict(self)}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "ScoreCard":
+        """A card read back from its JSON (`as_dict`)."""
+        return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
+
     def write_json(self, path: str | Path) -> Path:
         from spong_mj.results import atomic_path, check_writable
 
@@ -147,9 +152,11 @@ def plot_card(card: ScoreCard, path: str | Path) -> Path:
 
     path = check_writable(path, (".png",))
     names = list(card.criteria)
-    fig = Figure(figsize=(4.2 * len(names), 3.8))
+    cols = min(3, max(1, len(names)))
+    rows = -(-len(names) // cols)
+    fig = Figure(figsize=(4.4 * cols, 3.6 * rows + 0.4))
     for i, name in enumerate(names):
-        ax = fig.add_subplot(1, len(names), i + 1)
+        ax = fig.add_subplot(rows, cols, i + 1)
         success = np.asarray(card.level_success[name], float)
         if name == "model":
             ax.imshow(success.reshape(len(MODEL_PARAMETERS), -1), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1,
