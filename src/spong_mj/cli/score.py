@@ -43,8 +43,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
     from spong_mj.scorecard import card_table, default_settings, plot_card, score_cards
+    from spong_mj.scoring import check_criteria
 
-    criteria = [c.strip() for c in args.criteria.split(",") if c.strip()]
+    criteria = check_criteria([c.strip() for c in args.criteria.split(",") if c.strip()])
+    if not 0 <= args.seed < 2**32:
+        raise InputError(f"--seed must be a whole number in [0, 2^32), got {args.seed}")
     if args.controller:
         from spong_mj.controllers import ControllerConfig
         from spong_mj.laws import resolve_law
@@ -65,11 +68,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     import sys
     import time
 
+    model = load_model_from_args(args)
     sys.stderr.write(f"scoring {len(settings)} setting(s), each 1 + the criteria's runs, on the {args.engine} engine"
                      " (one compiled batch per law and disturbance group: a minute or so on a CPU) ...\n")
     t0 = time.perf_counter()
     cards = score_cards(settings, profile=args.profile, criteria=criteria, engine=args.engine, dtype=args.dtype,
-                        model=load_model_from_args(args), seed=args.seed, torque_limit=args.torque_limit)
+                        model=model, seed=args.seed, torque_limit=args.torque_limit)
     written = []
     for card in cards:
         stem = out / f"{args.profile}_{slug(card.label)}"
