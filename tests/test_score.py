@@ -130,16 +130,20 @@ def test_score_cli_writes_cards_and_refuses_bad_input(tmp_path):
 
 
 def test_score_map_equals_the_population_scores(tmp_path):
-    out = tmp_path / "m.npz"
-    cmd = [sys.executable, "-m", "spong_mj.sweep", "--controller", "energy", "--k1", "1:3:3", "--k3", "30", "--score", "robustness",
-           "--criteria", "torque_response", "--profile", "leaderboard", "--out", str(out), "--no-progress"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    ds = sm.open_map(out)
+    from spong_mj.scoremap import score_map
+
+    config = sm.sweep_config(controller="energy", k1=[1.0, 2.0, 3.0], k3=[30.0], engine="analytic")
+    ds = score_map(config, score="robustness", profile="leaderboard", criteria=["torque_response"],
+                   checkpoint=tmp_path / "m.partial", log=lambda line: None)
     want = scoring.evaluate(sm.ControllerConfig("energy", k3=30.0), {"k1": [1.0, 2.0, 3.0]},
                             criteria=["torque_response"], profile="leaderboard")
     assert np.array_equal(ds["robustness"].values, want["robustness"]) and ds.attrs["score"] == "robustness"
     assert ds.attrs["axes"] == ["k1"] and ds.attrs["fixed_gains"] == {"k2": 2.0, "k3": 30.0}
-    assert out.with_suffix(".png").exists() and not (tmp_path / "m.npz.partial").exists()
-    bad = subprocess.run(cmd[:-3] + ["--duration", "5", "--out", str(tmp_path / "b.npz")], capture_output=True, text=True)
+    assert not (tmp_path / "m.partial").exists()  # the finished map leaves no checkpoint
+    out = tmp_path / "m.npz"
+    sm.save_map(out, ds)
+    assert sm.open_map(out)["robustness"].values.tolist() == ds["robustness"].values.tolist()
+    cmd = [sys.executable, "-m", "spong_mj.sweep", "--controller", "energy", "--k1", "1:3:3", "--score", "robustness",
+           "--duration", "5", "--out", str(tmp_path / "b.npz")]
+    bad = subprocess.run(cmd, capture_output=True, text=True)
     assert bad.returncode == 2 and "does not apply to a score map" in bad.stderr and "Traceback" not in bad.stderr

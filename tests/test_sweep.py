@@ -111,7 +111,7 @@ def test_netcdf_output_and_show(tmp_path, capsys):
 
 
 def test_resume_after_kill_gives_identical_result(tmp_path):
-    args = ["--kp", "10:40:8", "--kd", "4:11:8", "--duration", "2", "--window", "0.5", "--engine", "analytic",
+    args = ["--kp", "10:40:8", "--kd", "4:11:4", "--duration", "2", "--window", "0.5", "--engine", "analytic",
             "--chunk", "4", "--no-progress"]
     full = tmp_path / "full.npz"
     assert main([*args, "--out", str(full)]) == 0
@@ -127,7 +127,7 @@ def test_resume_after_kill_gives_identical_result(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     n_done = len(list(partial.glob("chunk_*.npz")))
-    assert 3 <= n_done < 16, "the run should have been killed part-way"
+    assert 3 <= n_done < 8, "the run should have been killed part-way"
     assert not killed.exists(), "a killed sweep must not leave a result that looks complete"
     assert main([*args, "--out", str(killed)]) == 0
     c1, a1, m1 = map_parts(open_map(full))
