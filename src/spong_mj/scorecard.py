@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -120,7 +119,6 @@ def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = 
     with its gains as keywords (defaults: the law's documented values); profile 'spong' or 'leaderboard';
     other options: `spong_mj.scoring.evaluate`'s (criteria, engine, model, seed, dtype, torque_limit)."""
     from spong_mj.controllers import ControllerConfig
-    from spong_mj.laws import Law
 
     keys = {"criteria", "engine", "model", "seed", "dtype", "torque_limit", "chunk_cells", "progress"}
     run_options = {k: options.pop(k) for k in list(options) if k in keys}
@@ -129,7 +127,7 @@ def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = 
         from spong_mj.errors import InputError
 
         raise InputError(f"score: give a ControllerConfig or gains, not both ({', '.join(options)})")
-    name = config.law.name if isinstance(config.law, Law) else str(controller)
+    name = config.law.name
     scores = evaluate(config, None, profile=profile, **run_options)
     values = dict(config.values)
     return cards_from(scores, [label or f"{name} ({', '.join(f'{k} {v:g}' for k, v in values.items())})"])[0]

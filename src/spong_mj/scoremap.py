@@ -22,13 +22,18 @@ from spong_mj.scoring import Scorer
 SCORES = ("performance", "robustness")
 
 
+def score_arrays(criteria: Sequence[str]) -> tuple[str, ...]:
+    """The (P,) arrays of a score map: the two scores, success, the costs, each criterion's share."""
+    return ("performance", "robustness", "swung_up", *leaderboard.COST_NAMES, *(f"share_{k}" for k in criteria))
+
+
 def flat_scores(scores: dict) -> dict[str, np.ndarray]:
-    """An `aggregate` dict as (P,) arrays: the two scores, success, the costs, each criterion's share."""
-    out = {"performance": scores["performance"], "robustness": scores["robustness"],
-           "swung_up": np.asarray(scores["costs"]["height_success"], bool)}
-    out.update({k: np.asarray(scores["costs"][k], float) for k in leaderboard.COST_NAMES})
-    out.update({f"share_{k}": v["fraction"] for k, v in scores["criteria"].items()})
-    return out
+    """An `aggregate` dict as the (P,) arrays of `score_arrays`."""
+    values = {"performance": scores["performance"], "robustness": scores["robustness"],
+              "swung_up": np.asarray(scores["costs"]["height_success"], bool),
+              **{k: np.asarray(scores["costs"][k], float) for k in leaderboard.COST_NAMES},
+              **{f"share_{k}": v["fraction"] for k, v in scores["criteria"].items()}}
+    return {k: values[k] for k in score_arrays(scores["criteria"])}
 
 
 def score_map(config, *, score: str = "robustness", profile: str = "spong", criteria: Sequence[str] | None = None,
@@ -71,7 +76,7 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
             "seed": seed, "torque_limit": scorer.torque_limit}
     manifest = {"fingerprint": hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest(),
                 "physics_sha256": model.physics_sha256, "n_cells": n, "chunk": chunk}
-    store = ChunkStore(checkpoint, manifest, score_arrays(scorer), log) if checkpoint else None
+    store = ChunkStore(checkpoint, manifest, score_arrays(scorer.plan.criteria), log) if checkpoint else None
     parts: dict[int, dict] = {}
     t_run = time.perf_counter()
     done = 0
@@ -107,11 +112,6 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     if store is not None:
         store.remove()
     return ds
-
-
-def score_arrays(scorer: Scorer) -> tuple[str, ...]:
-    return ("performance", "robustness", "swung_up", *leaderboard.COST_NAMES,
-            *(f"share_{k}" for k in scorer.plan.criteria))
 
 
 def plot_score_map(ds, path: str | Path) -> Path:

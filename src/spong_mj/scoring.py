@@ -16,7 +16,6 @@ Every run of a card is one cell of one batch (`spong_mj.batch`): 1 + 210 + 210 +
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any, Callable, Mapping, Sequence
 

@@ -21,6 +21,7 @@ from spong_mj.cli import (CONTROLLER_HELP, Parser, add_compile_cache_args, add_l
                           model_file, nonnegative_float, positive_float, positive_int, progress_bar, run,
                           use_compile_cache)
 from spong_mj.cli.parsing import parse_assignment, parse_axis, parse_state, parse_vary
+from spong_mj.cli.score import SCORE_KEYS
 from spong_mj.errors import InputError
 
 # keys of a TOML file beyond the map's own (SweepConfig): what the command line does with the map
@@ -235,69 +236,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     out_name = f"{stem}.npz" if not args.score else f"{stem}_{args.score}.npz"
     out = run_values.get("out") or Path("sweeps") / out_name
     if args.score or any(getattr(args, k) is not None for k in SCORE_KEYS):
+        from spong_mj.cli.score import run_score_map
+
         return run_score_map(args, cli, config, Path(out), verify_n, progress=not run_values.get("no_progress"),
                              force=bool(run_values.get("force")))
     join_processes(args)
     use_compile_cache(not args.no_compile_cache)
     return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"),
                      force=bool(run_values.get("force")), argv=argv)
-
-
-SCORE_KEYS = ("score", "profile", "criteria", "seed")
-# what the leaderboard fixes: refused with --score
-NOT_WITH_SCORE = ("duration", "dt", "x0", "feedback", "window", "tol", "hold_tol", "vary", "obs_noise", "delay",
-                  "noise_samples", "plant_set", "rho", "release")
-
-
-def run_score_map(args, given: dict, config, out: Path, verify_n: int, *, progress: bool, force: bool) -> int:
-    """`--score`: the leaderboard score of every gain cell, its heatmap and best cell (analytic engine
-    unless --engine)."""
-    import dataclasses
-
-    import numpy as np
-
-    from spong_mj.results import check_writable, open_map, save_map
-    from spong_mj.scoremap import plot_score_map, score_map
-
-    if not args.score:
-        given_keys = [k for k in SCORE_KEYS if getattr(args, k) is not None]
-        raise InputError(f"--{given_keys[0]} goes with --score performance|robustness")
-    clash = [k for k in NOT_WITH_SCORE if k in given] + (["verify"] if verify_n else [])
-    if clash:
-        raise InputError(f"--{clash[0].replace('_', '-')} does not apply to a score map: the leaderboard fixes dt,"
-                         " duration, start state, zoh feedback and its success rule")
-    if args.criteria is not None and args.score != "robustness":
-        raise InputError("--criteria goes with --score robustness")
-    if args.distributed or args.coordinator:
-        raise InputError("score maps run in one process (on all its devices); drop the distributed options")
-    out = check_writable(out, (".npz", ".nc"))
-    if out.exists() and not force:
-        raise InputError(f"--out {out} exists: choose another --out, or give --force to overwrite it")
-    use_compile_cache(not args.no_compile_cache)
-    criteria = None if args.criteria is None else [c.strip() for c in args.criteria.split(",") if c.strip()]
-    if "engine" not in given:  # the leaderboard's arithmetic: eqs. (1)-(2) (MJX agrees to 1e-11; --engine mjx)
-        config = dataclasses.replace(config, engine="analytic")
-    bar, close = progress_bar(f"{config.law.name} {args.score} map", progress, unit="setting")
-    try:
-        ds = score_map(config, score=args.score, profile=args.profile or "spong", criteria=criteria,
-                       seed=args.seed or 0, torque_limit=given.get("torque_limit"),
-                       checkpoint=Path(str(out) + ".partial"), progress=lambda d, n: bar(d, n), log=print)
-    finally:
-        close()
-    save_map(out, ds)
-    png = plot_score_map(ds, out.with_suffix(".png"))
-    value = ds[args.score].values
-    best = np.unravel_index(np.nanargmax(value), value.shape)
-    names = ds.attrs["axes"]
-    cell = ", ".join(f"{n} = {ds[n].values[i]:.4g}" for n, i in zip(names, best))
-    t = ds.attrs["timing"]
-    print(f"{ds.attrs['version']}; {args.score} score of {value.size} gain cells ({ds.attrs['runs_per_cell']} runs"
-          f" each, profile {ds.attrs['profile']}, |tau| <= {ds.attrs['settings']['torque_limit']:g} N m)")
-    print(f"best: {cell}: {value[best]:.3f}; cells with a swing-up: {int(ds['swung_up'].values.sum())};"
-          f" mean {np.nanmean(value):.3f}")
-    print(f"wall {t['wall_s']:.1f} s ({config.engine} engine, {config.dtype})")
-    print(f"wrote {out} and {png}")
-    return 0
 
 
 DIST_KEYS = ("coordinator", "num_processes", "process_id", "distributed", "dist_timeout", "heartbeat_timeout",
