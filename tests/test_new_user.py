@@ -14,7 +14,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,6 +23,9 @@ import pytest
 
 from spong_mj.errors import InputError
 from spong_mj.results import open_map, save_map
+
+sys.path.insert(0, str(Path(__file__).parent))
+from stopped import sweep_stopped_after  # noqa: E402
 
 TINY = ["--kp", "20:44:2", "--kd", "5:11:2", "--duration", "1", "--window", "0.5", "--engine", "analytic"]
 QUIET = [*TINY, "--no-progress"]
@@ -184,22 +186,16 @@ def interrupted(work):
     """A sweep stopped by Ctrl-C after a few chunks."""
     args = ["--kp", "20:44:8", "--kd", "5:11:8", "--duration", "5", "--engine", "analytic", "--chunk", "1",
             "--no-progress", "--out", "resumed.npz"]
-    proc = subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *args], cwd=work, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = sweep_stopped_after(2, signal.SIGINT, args, cwd=work)
     partial = work / "resumed.npz.partial"
-    deadline = time.time() + 60
-    while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 2:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    return args, proc.returncode, err, sorted(partial.glob("chunk_*.npz"))
+    return args, proc.returncode, proc.stderr, sorted(partial.glob("chunk_*.npz"))
 
 
 @pytest.fixture(scope="module")
 def resumed(work, interrupted):
     """The interrupted sweep rerun with --force over another configuration's map, one chunk corrupted."""
     args, _, _, chunks = interrupted
-    assert 2 <= len(chunks) < 64
+    assert len(chunks) == 2
     chunks[0].write_bytes(chunks[0].read_bytes()[:100])
     shutil.copy(work / "map.npz", work / "resumed.npz")
     return len(chunks), cli("sweep", *args, "--force", cwd=work)

@@ -5,7 +5,7 @@ import os
 import signal
 import subprocess
 import sys
-import time
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -19,6 +19,9 @@ from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import make_plant, simulate
 from spong_mj.cli.parsing import parse_axis, parse_vary
 from spong_mj.cli.sweep import config_from_mapping, main
+
+sys.path.insert(0, str(Path(__file__).parent))
+from stopped import sweep_stopped_after  # noqa: E402
 
 TINY = ["--kp", "20:44:4", "--kd", "5:11:4", "--duration", "5", "--window", "1", "--no-progress"]
 
@@ -117,17 +120,12 @@ def test_resume_after_kill_gives_identical_result(tmp_path):
     assert main([*args, "--out", str(full)]) == 0
     killed = tmp_path / "killed.npz"
     # one CPU device, as this process has (the store refuses a resume on another device layout)
-    proc = subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *args, "--out", str(killed)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "SPONG_MJ_HOST_DEVICES": "off"})
+    proc = sweep_stopped_after(3, signal.SIGKILL, [*args, "--out", str(killed)],
+                               env={**os.environ, "SPONG_MJ_HOST_DEVICES": "off"})
+    assert proc.returncode == -signal.SIGKILL
     partial = tmp_path / "killed.npz.partial"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(partial.glob("chunk_*.npz"))) < 3:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
     n_done = len(list(partial.glob("chunk_*.npz")))
-    assert 3 <= n_done < 8, "the run should have been killed part-way"
+    assert n_done == 3, "the run should have been killed part-way"
     assert not killed.exists(), "a killed sweep must not leave a result that looks complete"
     assert main([*args, "--out", str(killed)]) == 0
     c1, a1, m1 = map_parts(open_map(full))
@@ -208,11 +206,15 @@ def test_bad_sweep_options(args, message):
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_unwritable_out_is_refused_before_any_work(tmp_path):
+def test_unwritable_out_is_refused_before_any_work(tmp_path, monkeypatch):
+    import spong_mj.gainmap
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the output path must be checked before the sweep runs")
+
+    monkeypatch.setattr(spong_mj.gainmap, "gain_map", must_not_run)
     blocker = tmp_path / "file.txt"
     blocker.write_text("not a folder")
-    t0 = time.time()
     with pytest.raises(InputError, match="cannot create folder"):
         main([*TINY, "--out", str(blocker / "x.npz")])
-    assert time.time() - t0 < 5, "the output path must be checked before the sweep runs"
     assert not list(tmp_path.glob("**/*.partial"))
