@@ -224,3 +224,44 @@ def test_user_law_in_the_robustness_ranking(tmp_path):
     assert proc.returncode == 0, proc.stderr
     report = json.loads(out.read_text())
     assert any(r["law"] == "bang_bang" and r["captured_fraction"] == pump["captured_fraction"] for r in report["rows"])
+
+
+@pytest.mark.parametrize("feedback", ["continuous", "zoh"])
+def test_simulate_with_plant_set_keeps_the_nominal_model_in_the_controller(feedback):
+    """A map with plant factors gives the controller the nominal model (its M and bias in the PFL
+    torque, its LQR); simulate(plant_set=...) on every engine does the same, so --verify re-simulates
+    such a map's cells as the map ran them."""
+    common = dict(kp=[40.0], kd=[8.0], duration=3.0, window=0.5, feedback=feedback, dtype="float64")
+    ds = sm.gain_map("pfl1", engine="analytic", vary=[("m2", 20.0, 3)], **common)
+    nominal_m2 = sm.load_model().params.m2
+    peaks = []
+    for i, factor in enumerate(ds["m2"].values):
+        cell = ds.isel(kp=0, kd=0, m2=i)
+        for engine in ("mujoco", "analytic"):
+            traj = sm.simulate("pfl1", kp=40.0, kd=8.0, duration=3.0, window=0.5, feedback=feedback, engine=engine,
+                               plant_set={"m2": factor * nominal_m2})
+            for name in ("peak_torque", "peak_energy", "final_error"):
+                np.testing.assert_allclose(float(getattr(traj.verdict, name)), float(cell[name]), rtol=1e-9,
+                                           err_msg=f"{name}, m2 x {factor}, {engine}")
+            assert bool(traj.captured) == bool(cell["captured"])
+        peaks.append(float(cell["peak_torque"]))
+    assert len(set(peaks)) == 3, "the plant factors must change the run"
+
+
+def test_disturbed_runs_with_plant_set_keep_the_nominal_model_in_the_controller(model):
+    """The disturbed MuJoCo C loop (the controller's terms at the sensed state) equals the batch
+    runner that scores run, the controller on the nominal model and the plant's m2 changed."""
+    from spong_mj.batch import BatchRunner, CellSpec
+    from spong_mj.controllers import ControllerConfig
+
+    dist = sm.Disturbances(damping=(0.1, 0.05), velocity_noise=0.02, torque_response=0.5, seed=3)
+    runner = BatchRunner(model, ControllerConfig.for_law("pfl1", kp=40.0, kd=8.0, feedback="zoh"), CellSpec(plant=("m2",)),
+                         duration=3.0, x0=sm.simulation.DEFAULT_X0, engine="analytic", dtype="float64",
+                         rule=sm.SuccessRule(window=0.5), controller_params=model.params, disturbances=dist)
+    batch = runner({"m2": np.array([1.2, model.params.m2])})
+    for i, m2 in enumerate((1.2, model.params.m2)):
+        run = sm.simulate("pfl1", kp=40.0, kd=8.0, duration=3.0, window=0.5, feedback="zoh", engine="mujoco",
+                          plant_set={"m2": m2}, disturbances=dist).verdict
+        for name in ("peak_torque", "peak_energy", "final_error"):
+            np.testing.assert_allclose(float(getattr(run, name)), batch[name][i], rtol=1e-9, err_msg=f"{name}, m2 {m2}")
+    assert batch["peak_torque"][0] != batch["peak_torque"][1]

@@ -115,11 +115,13 @@ def test_diverging_element_gets_a_status_and_spares_the_batch(model):
     assert float(clean.peak_torque[0]) == float(v.peak_torque[0])
 
 
-def test_float32_mjx_tracks_float64(model, paths):
+@pytest.mark.parametrize("engine", ["analytic", "mjx"])
+def test_float32_tracks_float64(model, paths, engine):
+    """float32 under x64 (the conftest turns it on): MJX keeps float32 through its stage loop."""
     cfg = ControllerConfig.for_law("pfl1", feedback="continuous")
-    t32 = simulate(model, cfg, X0, duration=2.0, dt=1e-3, engine="analytic", dtype="float32")
+    t32 = simulate(model, cfg, X0, duration=2.0, dt=1e-3, engine=engine, dtype="float32")
     assert t32.x.dtype == np.float32 and t32.meta["dtype"] == "float32"
-    assert np.abs(t32.x[:1500] - paths["continuous", "analytic"].x[:1500]).max() < 1e-2
+    assert np.abs(t32.x[:1500] - paths["continuous", engine].x[:1500]).max() < 1e-2
 
 
 def test_rollout_is_deterministic(model, paths):

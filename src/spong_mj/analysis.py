@@ -85,7 +85,7 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
     plant_model = load_model(config.model, {**dict(config.set), **dict(config.plant_set), **plant}) if varied \
         else nominal
     return simulate(plant_model, config.controller_config(gains), np.asarray(config.x0), config.duration, config.dt,
-                    engine="mujoco", rule=config.rule(), controller_params=nominal.params if varied else None)
+                    engine="mujoco", rule=config.rule(), controller_model=nominal)
 
 
 def verify(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], None] = lambda _: None,

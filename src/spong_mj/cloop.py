@@ -25,7 +25,7 @@ from spong_mj.xp import Vec
 
 def simulate_mujoco(
     model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
-    rule: SuccessRule, disturbances: Disturbances | None = None,
+    rule: SuccessRule, disturbances: Disturbances | None = None, controller_model: AcrobotModel | None = None,
 ):
     """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
 
@@ -35,7 +35,9 @@ def simulate_mujoco(
     in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
     forward stages, M and the bias read from mjData, mj_step) run as external
     functions, in order.  Continuous feedback runs MuJoCo's forward stages at the RK4
-    stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.
+    stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.  controller_model: the
+    controller's model where it is not the plant's: the torque then takes M and the bias
+    from an MjData of that model, at the same (sensed) states.
     """
     mj = model.mj
     bound = BoundData(mj, mujoco.MjData(mj))
@@ -45,11 +47,24 @@ def simulate_mujoco(
     accelerate = external(bound.accelerate, [0.0] * 2)
     step_mujoco = external(bound.step, [0.0] * 4)
 
-    def terms(x):
+    def terms(x, forward=forward, bound=bound):
         """(M, h + phi) at x: x written into data, its position and velocity stages run."""
         qpos, qvel = paper_to_mujoco(x)
         M, b = bound.split(forward(*qpos, *qvel))
         return Vec(map(Vec, M)), Vec(b)
+
+    if controller_model is not None:
+        controller_bound = BoundData(controller_model.mj, mujoco.MjData(controller_model.mj))
+        controller_forward = external(controller_bound.forward, controller_bound.read())
+
+    def controller_terms(x, move_plant: bool = False):
+        """M and the bias of the controller's model at x (the plant's without a controller_model);
+        move_plant: the plant's data moved to x as well (the next stage or step starts there)."""
+        if controller_model is None:
+            return terms(x)
+        if move_plant:
+            terms(x)
+        return terms(x, controller_forward, controller_bound)
 
     def accelerations(tau):
         """qacc by MuJoCo's acceleration stages at the state in data, under elbow torque tau."""
@@ -57,7 +72,7 @@ def simulate_mujoco(
 
     def sample(x, mode, k, tally):
         """Sample k at x: the mode, the torque applied from it, the energy, the new tally."""
-        M, b = terms(x)
+        M, b = controller_terms(x, move_plant=True)
         mode = controllers.next_mode(mode, x, law, gains, nominal)
         tau = controllers.torque(M, b, x, mode, law, gains, nominal)
         energy = analytic.total_energy(c, x)
@@ -73,7 +88,7 @@ def simulate_mujoco(
         total = STAGE_WEIGHT[0] * k
         for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
             xs = x + offset * dt * k
-            M, b = terms(xs)
+            M, b = controller_terms(xs, move_plant=True)
             k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal))
             total = total + weight * k
         return x + (dt / 6.0) * total
@@ -111,7 +126,10 @@ def simulate_mujoco(
             for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
                 xs = x + offset * dt * k
                 M, b = terms(xs)
-                tau_s = tau if law.feedback == "zoh" else controllers.torque(M, b, xs, mode, law, gains, nominal)
+                tau_s = tau
+                if law.feedback == "continuous":
+                    Mc, bc = (M, b) if controller_model is None else controller_terms(xs)
+                    tau_s = controllers.torque(Mc, bc, xs, mode, law, gains, nominal)
                 k = disturbed_derivative(xs, M, b, tau_s, external)
                 total = total + weight * k
             return x + (dt / 6.0) * total
@@ -121,7 +139,7 @@ def simulate_mujoco(
             y = x if spec.max_delay == 0 else Vec(y_old)
             if spec.sensor_noise:
                 y = y + Vec(disturb.sensor_noise(dv, z))
-            M, b = terms(y)
+            M, b = controller_terms(y)
             mode = controllers.next_mode(mode, y, law, gains, nominal)
             tau = controllers.torque(M, b, y, mode, law, gains, nominal)
             if spec.actuator:

@@ -77,4 +77,5 @@ def mjx_terms(mx, dx, x, with_passive: bool = True):
         dx = mjx.passive(mx, dx)
     dx = mjx.rne(mx, dx)
     bias_forces = dx.qfrc_bias - dx.qfrc_passive if with_passive else dx.qfrc_bias
-    return mjx.full_m(mx, dx), bias_forces
+    dtype = dx.qpos.dtype  # MJX promotes some of its constants to float64 where x64 is on
+    return mjx.full_m(mx, dx).astype(dtype), bias_forces.astype(dtype)

@@ -337,14 +337,16 @@ def check_state(x0, name: str = "x0") -> np.ndarray:
 
 def simulate(
     model: AcrobotModel, config: ControllerConfig, x0, duration: float, dt: float = 1e-3,
-    engine: str = "mujoco", rule: SuccessRule = SuccessRule(), controller_params: AcrobotParams | None = None,
+    engine: str = "mujoco", rule: SuccessRule = SuccessRule(), controller_model: AcrobotModel | None = None,
     dtype=None, disturbances: "disturb.Disturbances | None" = None,
 ) -> Trajectory:
     """Run `config` on the model for `duration` s from x0 (paper coordinates).
 
     engine: 'mujoco' (MuJoCo C, float64), 'mjx' or 'analytic' (JAX; dtype float64
-    by default where x64 is on).  controller_params: the controller's model
-    (default: the model's own parameters).  disturbances: a `spong_mj.disturb.Disturbances`.
+    by default where x64 is on).  controller_model: the controller's model (default: the
+    plant's): its parameters design the law and the LQR, and its M and bias give the torque,
+    as in a map with plant factors (`spong_mj.batch.BatchRunner`'s controller_params).
+    disturbances: a `spong_mj.disturb.Disturbances`.
     """
     if disturbances is not None and not isinstance(disturbances, disturb.Disturbances):
         raise InputError(f"disturbances must be a spong_mj.disturb.Disturbances, got {disturbances!r}")
@@ -352,7 +354,8 @@ def simulate(
         raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
     n_steps = steps_for(duration, dt)
     x0 = check_state(x0)
-    ctrl_params = controller_params or model.params
+    own_model = controller_model is not None and controller_model is not model
+    ctrl_params = controller_model.params if own_model else model.params
     law, gains, nominal = compile_controller(config, ctrl_params, model.torque_range)
     meta = {
         "engine": engine, "controller": config.as_dict(), "description": config.describe(),
@@ -369,11 +372,12 @@ def simulate(
         from spong_mj.cloop import simulate_mujoco
 
         x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule,
-                                                        disturbances)
+                                                        disturbances, controller_model if own_model else None)
         meta["dtype"], meta["path"] = "float64", "MuJoCo C, traced scalar program per step"
     else:
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)
+        controller_plant = make_plant(engine, controller_model, ctrl_params, dtype)[1] if own_model else None
         dist = disturbances or disturb.Disturbances()
         if dist.spec(dt).sampled and config.feedback != "zoh":
             raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
@@ -381,6 +385,7 @@ def simulate(
         verdict, (x, tau, mode, energy) = rollout_jit(
             eng, law, rule, n_steps, dt, True, plant, cast_floats(gains, dtype), cast_floats(nominal, dtype),
             jnp.asarray(x0, dtype), disturbance=dist.spec(dt), dvalues=cast_floats(dist.values(dt), dtype),
+            controller_plant=controller_plant,
         )
         x, tau, mode, energy = (np.asarray(a) for a in (x, tau, mode, energy))
         verdict = Verdict(*(np.asarray(v) for v in verdict))

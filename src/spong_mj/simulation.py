@@ -69,5 +69,5 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     x64 = jax.enable_x64(True) if engine != "mujoco" and dtype == "float64" else contextlib.nullcontext()
     with x64:
         return run_loop(plant, config, x0, duration, dt, engine=engine, rule=rule,
-                        controller_params=nominal.params if plant_set else None,
+                        controller_model=nominal,
                         dtype=None if engine == "mujoco" else dtype, disturbances=disturbances)

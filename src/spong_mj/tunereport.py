@@ -25,11 +25,9 @@ def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: 
     per engine the share captured and the per-plant verdicts (a capture after max_time does not count),
     and how many plants agree with the tuning engine's verdicts `tuned` (where the plant set ran).
 
-    MJX runs what the tuner ran, the controller keeping the nominal model on every plant.  spong_mj's
-    MuJoCo C loop computes the PFL torque from the simulated plant's own mass matrix and bias forces
-    (only K, S and the energy come from the nominal model), so it is the same controller on the nominal
-    plant and a controller that knows the plant on the others: out['mujoco']['nominal_plant'] marks
-    which plants are the nominal one."""
+    Both engines run what the tuner ran: the controller keeps the nominal model (its M and bias in the
+    torque, its K, S and energy) on every plant.  out['mujoco']['nominal_plant'] marks which plants are
+    the nominal one."""
     from spong_mj.batch import BatchRunner, CellSpec
     from spong_mj.model import load_model
     from spong_mj.rollout import simulate
@@ -43,11 +41,11 @@ def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: 
     for i in range(n):
         plant = load_model(model.source, {**model.params.as_dict(), **{k: float(v[i]) for k, v in plants.items()}})
         v = simulate(plant, controller, np.asarray(config.x0), config.duration, config.dt, engine="mujoco",
-                     rule=config.rule, controller_params=model.params).verdict
+                     rule=config.rule, controller_model=model).verdict
         c_verdicts.append(bool(v.captured) and float(v.t_capture) <= config.max_time)
     nominal = [all(math.isclose(float(v[i]), getattr(model.params, k)) for k, v in plants.items()) for i in range(n)]
     out["mujoco"] = {"captured": c_verdicts, "nominal_plant": nominal, "wall_s": time.perf_counter() - t0,
-                     "torque_from": "the simulated plant's own M and bias (K, S, energy: nominal model)"}
+                     "torque_from": "the nominal model's M and bias (and K, S, energy)"}
     t0 = time.perf_counter()
     with _precision("float64"):
         runner = BatchRunner(model, controller, CellSpec(gains=config.names(), plant=tuple(plants)),

@@ -170,8 +170,8 @@ def summary(result) -> str:
                              if "agree_with_tuning" in v[key] else "")
         nominal = [cap for cap, nom in zip(v["mujoco"]["captured"], v["mujoco"]["nominal_plant"]) if nom]
         lines.append(f"verification of the winner over the plant set (float64): MJX {pct(v['mjx']['capture_rate'])}"
-                     f" captured{agree('mjx')}; MuJoCo C {pct(v['mujoco']['capture_rate'])}{agree('mujoco')}, its torque"
-                     " from each plant's own M and bias"
+                     f" captured{agree('mjx')}; MuJoCo C {pct(v['mujoco']['capture_rate'])}{agree('mujoco')}, the"
+                     " controller on the nominal model on both"
                      + (f" (the nominal plant: {'captured' if nominal[0] else 'NOT captured'})" if nominal else ""))
     if result.files:
         lines.append("wrote " + ", ".join(result.files.values()))
