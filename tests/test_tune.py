@@ -189,3 +189,18 @@ def test_cli_refuses_bad_input_in_one_line(args, message, tmp_path, capsys, monk
         code = exc.code
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_exits_1_when_no_setting_meets_the_capture_constraint(tmp_path, capsys, monkeypatch):
+    from spong_mj.cli import run
+    from spong_mj.cli.tune import main
+
+    monkeypatch.setenv("SPONG_MJ_HOST_DEVICES", "off")
+    out = tmp_path / "infeasible"
+    args = ["--controller", "pfl1", "--nominal", "--min-capture-rate", "1", "--max-time", "1", "--duration", "3",
+            "--population", "4",
+            "--max-evaluations", "4", "--no-verify", "--quiet", "--out", str(out), "--no-compile-cache"]
+    assert run("spong_mj.tune", main, args) == 1  # seed 0: none of its four settings captures within 1 s
+    assert "NO evaluated setting captured at least 100 % of the plants" in capsys.readouterr().out
+    saved = json.loads((out / "result.json").read_text())
+    assert not saved["feasible"] and saved["capture_rate"] == 0.0
