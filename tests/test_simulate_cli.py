@@ -12,7 +12,7 @@ def test_help():
     proc = subprocess.run([sys.executable, "-m", "spong_mj.simulate", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0
     for flag in ("--controller", "--kp", "--kd", "--alpha", "--duration", "--dt", "--feedback", "--capture",
-                 "--x0", "--no-switch", "--torque-limit", "--out"):
+                 "--x0", "--no-switch", "--torque-limit", "--out", "--plant-set", "--damping", "--pulses", "--seed"):
         assert flag in proc.stdout
 
 
@@ -58,3 +58,37 @@ def test_bad_input(args, message):
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_plant_set_and_disturbances_from_the_command_line(tmp_path, capsys):
+    """simulate --plant-set and the disturbance flags run what spong_mj.simulate runs with them."""
+    import spong_mj as sm
+
+    out = tmp_path / "disturbed.npz"
+    assert main(["--plant-set", "m2=1.2", "--damping", "0.1,0.05", "--coulomb", "0,0.2", "--velocity-noise", "0.02",
+                 "--torque-response", "0.5", "--delay", "0.004", "--pulses", "--seed", "7", "--feedback", "zoh",
+                 "--duration", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert ("Disturbances: damping 0.1, 0.05 N m s/rad, coulomb 0, 0.2 N m, velocity noise 0.02 rad/s, torque response"
+            " 0.5, delay 0.004 s, torque pulses (seed 7). Plant: m2 = 1.2 (the controller's model: m2 = 1).") in text
+    dist = sm.Disturbances(damping=(0.1, 0.05), coulomb=(0.0, 0.2), velocity_noise=0.02, torque_response=0.5,
+                           delay=0.004, pulses=sm.Pulses(), seed=7)
+    ref = sm.simulate("pfl1", duration=3.0, feedback="zoh", plant_set={"m2": 1.2}, disturbances=dist)
+    arrays, meta = load_trajectory(out)
+    np.testing.assert_array_equal(np.stack([arrays[k] for k in ("q1", "q2", "dq1", "dq2")], 1), ref.x)
+    assert meta["params"]["m2"] == 1.2 and meta["controller_params"]["m2"] == 1.0 and meta["disturbances"]["seed"] == 7
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--damping", "0.1"], "--damping expects two finite numbers >= 0 (shoulder,elbow), got '0.1'"),
+    (["--velocity-noise", "0.02"], "model a sampled controller: use feedback 'zoh'"),
+    (["--plant-set", "m9=1"], "unknown parameter 'm9' in --plant-set"),
+    (["--delay", "0.0015", "--feedback", "zoh"], "delay 0.0015 s must be a whole number of steps of dt 0.001 s"),
+    (["--seed", "-1", "--pulses"], "seed must be a whole number in [0, 2^32), got -1"),
+])
+def test_bad_disturbances_are_refused_before_the_run(args, message):
+    from spong_mj.errors import InputError
+
+    with pytest.raises(InputError) as err:
+        main(["--duration", "0.01", *args])
+    assert message in str(err.value)

@@ -129,9 +129,7 @@ class BatchRunner:
                 raise InputError(f"cannot map disturbance {name!r}; allowed: {', '.join(VALUE_DEFAULTS)}")
         base = (disturbances or Disturbances()).values(dt)
         disturbance = disturbance.union((disturbances or Disturbances()).spec(dt))
-        if disturbance.sampled and config.feedback != "zoh":
-            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
-                             " controller: use feedback 'zoh'")
+        disturbance.check_feedback(config.feedback)
         self.dtype = check_dtype(dtype)
         self.cells = cells
         self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)

@@ -14,7 +14,6 @@ import numpy as np
 from spong_mj import analytic, controllers, disturb, metrics
 from spong_mj.controllers import Gains, Loop, Nominal
 from spong_mj.disturb import Disturbances
-from spong_mj.errors import InputError
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel, BoundData
@@ -109,9 +108,7 @@ def simulate_mujoco(
     dist = disturbances if disturbances is not None and disturbances.active else None
     if dist is not None:
         spec, dv = dist.spec(dt), dist.values(dt)
-        if spec.sampled and law.feedback != "zoh":
-            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
-                             " controller: use feedback 'zoh'")
+        spec.check_feedback(law.feedback)
         drive = disturbance_drive(spec, dv, n_steps, dt)
 
         def disturbed_derivative(x, M, b, tau, external):

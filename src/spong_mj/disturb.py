@@ -81,6 +81,12 @@ class DisturbanceSpec(NamedTuple):
         """Whether the controller must be a sampled one (feedback 'zoh')."""
         return self.sensor_noise or self.actuator or self.max_delay > 0
 
+    def check_feedback(self, feedback: str) -> None:
+        """Refuse continuous feedback where the disturbances model a sampled controller."""
+        if self.sampled and feedback != "zoh":
+            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
+                             " controller: use feedback 'zoh'")
+
     def union(self, other: "DisturbanceSpec") -> "DisturbanceSpec":
         if self.pulses and other.pulses and self.pulses != other.pulses:
             raise InputError("disturbances with different pulse definitions cannot share a batch")

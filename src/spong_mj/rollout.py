@@ -367,6 +367,7 @@ def simulate(
         "e_top": float(analytic.upright_energy(model.params.lumped())),
     }
     if disturbances is not None and disturbances.active:
+        disturbances.spec(dt).check_feedback(config.feedback)
         meta["disturbances"] = dataclasses.asdict(disturbances)
     if engine == "mujoco":
         from spong_mj.cloop import simulate_mujoco
@@ -379,9 +380,6 @@ def simulate(
         eng, plant = make_plant(engine, model, model.params, dtype)
         controller_plant = make_plant(engine, controller_model, ctrl_params, dtype)[1] if own_model else None
         dist = disturbances or disturb.Disturbances()
-        if dist.spec(dt).sampled and config.feedback != "zoh":
-            raise InputError("measurement noise and delay, torque noise and torque response model a sampled"
-                             " controller: use feedback 'zoh'")
         verdict, (x, tau, mode, energy) = rollout_jit(
             eng, law, rule, n_steps, dt, True, plant, cast_floats(gains, dtype), cast_floats(nominal, dtype),
             jnp.asarray(x0, dtype), disturbance=dist.spec(dt), dvalues=cast_floats(dist.values(dt), dtype),

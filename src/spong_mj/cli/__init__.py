@@ -161,11 +161,71 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
                         help=f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})")
 
 
-def load_model_from_args(args):
+def load_model_from_args(args, plant_set: dict[str, float] | None = None):
+    """The model of --model with its --set parameters (and then the `plant_set` ones)."""
     from spong_mj.cli.parsing import parse_assignment
     from spong_mj.model import load_model
 
-    return load_model(args.model, dict(parse_assignment(s) for s in args.overrides))
+    return load_model(args.model, {**dict(parse_assignment(s) for s in args.overrides), **(plant_set or {})})
+
+
+def add_plant_set_arg(parser) -> None:
+    parser.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
+                        help="a plant parameter different from the controller's model (repeatable; the controller"
+                             " keeps the nominal model)")
+
+
+def plant_set_from_args(args) -> dict[str, float]:
+    from spong_mj.cli.parsing import parse_assignment
+
+    return dict(parse_assignment(s, "--plant-set") for s in args.plant_set)
+
+
+# the flags of `spong_mj.disturb.Disturbances`: (flag, field, argparse type, metavar, help)
+DISTURBANCE_FLAGS = (
+    ("--damping", "damping", str, "B1,B2", "viscous damping of the shoulder, elbow [N m s/rad]"),
+    ("--coulomb", "coulomb", str, "C1,C2", "Coulomb friction of the shoulder, elbow, as c atan(100 dq) [N m]"),
+    ("--motor-inertia", "motor_inertia", nonnegative_float, "IR",
+     "the elbow motor's rotor inertia, through the gear ratio {gear:g} [kg m^2]"),
+    ("--position-noise", "position_noise", nonnegative_float, "SIGMA", "std of the measured angles [rad]"),
+    ("--velocity-noise", "velocity_noise", nonnegative_float, "SIGMA", "std of the measured rates [rad/s]"),
+    ("--torque-noise", "torque_noise", nonnegative_float, "SIGMA", "std of the torque's noise [N m]"),
+    ("--torque-response", "torque_response", positive_float, "K",
+     "first-order response tau = tau_prev + K (tau_des - tau_prev) per step (1: ideal)"),
+    ("--delay", "delay", nonnegative_float, "SECONDS", "measurement delay [s], a whole number of steps"),
+)
+
+
+def add_disturbance_args(parser) -> None:
+    from spong_mj.disturb import GEAR_RATIO, Disturbances, Pulses
+
+    g = parser.add_argument_group("disturbances (spong_mj.disturb; all off by default; noise, delay and the"
+                                  " torque's response model a sampled controller: --feedback zoh)")
+    for flag, _, kind, metavar, text in DISTURBANCE_FLAGS:
+        g.add_argument(flag, type=kind, metavar=metavar, help=text.format(gear=GEAR_RATIO))
+
+    p = Pulses()
+    g.add_argument("--pulses", action="store_true",
+                   help="Gaussian torque pulses, drawn from --seed as the leaderboard draws them (spong_mj.disturb."
+                        f"Pulses: {p.per_joint} a joint on joints {p.joints}, over {p.horizon:g} s, {p.gap:g} s apart"
+                        f" and more, {p.width[0]:g}-{p.width[1]:g} s wide, {p.amplitude[0]:g}-{p.amplitude[1]:g} N m)")
+    g.add_argument("--seed", type=int, help=f"seed of the noise and the pulses (default {Disturbances().seed})")
+
+
+def disturbances_from_args(args):
+    """The `Disturbances` the flags give (None: no flag given)."""
+    from spong_mj.cli.parsing import parse_joint_pair
+    from spong_mj.disturb import Disturbances, Pulses
+
+    given = {field: getattr(args, field) for _, field, *_ in DISTURBANCE_FLAGS if getattr(args, field) is not None}
+    for flag, field in (("--damping", "damping"), ("--coulomb", "coulomb")):
+        if field in given:
+            given[field] = parse_joint_pair(given[field], flag)
+    if args.pulses:
+        given["pulses"] = Pulses()
+    if args.seed is not None:
+        given["seed"] = args.seed
+    return Disturbances(**given) if given else None
 
 
 CONTROLLER_HELP = ("pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"

@@ -15,19 +15,31 @@ from spong_mj.errors import InputError
 from spong_mj.params import PARAM_DOCS, PLANT_AXES
 
 
-def parse_assignment(text: str) -> tuple[str, float]:
-    """Parse 'NAME=VALUE' (as given to --set) into (name, value)."""
+def parse_assignment(text: str, flag: str = "--set") -> tuple[str, float]:
+    """Parse 'NAME=VALUE' (as given to --set or --plant-set, `flag`) into (name, value)."""
     name, sep, value = text.partition("=")
     name = name.strip()
     if not sep or not name:
-        raise InputError(f"--set expects NAME=VALUE, got {text!r}")
+        raise InputError(f"{flag} expects NAME=VALUE, got {text!r}")
     if name not in PARAM_DOCS:
-        raise InputError(f"unknown parameter {name!r} in --set; allowed: {', '.join(PARAM_DOCS)}")
+        raise InputError(f"unknown parameter {name!r} in {flag}; allowed: {', '.join(PARAM_DOCS)}")
     try:
         number = float(value)
     except ValueError:
-        raise InputError(f"--set {name}: {value!r} is not a number") from None
+        raise InputError(f"{flag} {name}: {value!r} is not a number") from None
     return name, number
+
+
+def parse_joint_pair(text: str, flag: str) -> tuple[float, float]:
+    """Parse 'A,B' (shoulder, elbow) of finite numbers >= 0."""
+    parts = text.split(",")
+    try:
+        values = tuple(float(a) for a in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InputError(f"{flag} expects two finite numbers >= 0 (shoulder,elbow), got {text!r}")
+    return values
 
 
 def parse_state(text: str, name: str = "--x0") -> np.ndarray:

@@ -18,14 +18,16 @@ from spong_mj.cli import (
     Parser,
     add_batch_args,
     add_model_args,
+    add_plant_set_arg,
+    law_settings,
     load_model_from_args,
     nonnegative_float,
+    plant_set_from_args,
     positive_float,
     run,
     use_compile_cache,
 )
-from spong_mj.cli import law_settings
-from spong_mj.cli.parsing import parse_assignment, parse_vary
+from spong_mj.cli.parsing import parse_vary
 from spong_mj.errors import InputError
 from spong_mj.text import table
 
@@ -38,8 +40,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
                         help="plant parameter values (repeatable; the plants are their product; default"
                              " m2=±10:3, lc2=±10:3, I2=±20:3)")
-    parser.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
-                        help="a plant parameter different from the controller's model")
+    add_plant_set_arg(parser)
     parser.add_argument("--obs-noise", type=nonnegative_float, default=0.0, help="std of state measurement noise")
     parser.add_argument("--delay", type=int, default=0, help="measurement delay [steps]")
     parser.add_argument("--torque-limit", type=positive_float, default=math.inf)
@@ -77,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     feedback = args.feedback or ("zoh" if (args.obs_noise or args.delay) else "continuous")
     varies = [parse_vary(v) for v in args.vary] if args.vary else list(robustness.DEFAULT_VARY)
     model = load_model_from_args(args)
-    plant_set = dict(parse_assignment(s) for s in args.plant_set)
+    plant_set = plant_set_from_args(args)
     plants = robustness.plant_set_values(model, varies, plant_set)
     rows = robustness.rank(
         model, plants, map_path=args.map, extra=extra, duration=args.duration, feedback=feedback,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -10,12 +11,16 @@ from spong_mj.cli import (
     Parser,
     add_compile_cache_args,
     add_controller_args,
+    add_disturbance_args,
     add_model_args,
+    add_plant_set_arg,
     add_run_args,
     announce_run,
     check_run_memory,
     controller_from_args,
+    disturbances_from_args,
     load_model_from_args,
+    plant_set_from_args,
     run,
     use_compile_cache,
 )
@@ -48,9 +53,36 @@ def summary(traj: Trajectory) -> str:
         body = f"Not captured: {entered}did not stay balanced to the end."
     if len(switches) and not bool(v.captured):
         body += f" Mode switches at t = {', '.join(f'{s:.3f}' for s in switches[:5])}{' ...' if len(switches) > 5 else ''} s."
+    nominal = m["controller_params"]
+    plant = {k: v for k, v in m["params"].items() if v != nominal[k]}
+    if plant:
+        body = (f"Plant: {', '.join(f'{k} = {v:g}' for k, v in plant.items())} (the controller's model:"
+                f" {', '.join(f'{k} = {nominal[k]:g}' for k in plant)}). " + body)
+    if "disturbances" in m:
+        body = f"Disturbances: {disturbance_text(m['disturbances'])}. " + body
     tail = (f" Final angle error {float(v.final_error):.3g} rad; peak |tau| {float(v.peak_torque):.4g} N m;"
             f" energy {traj.energy[0]:.4g} -> {traj.energy[-1]:.4g} J (upright {m['e_top']:.4g} J).")
     return head + " " + body + tail
+
+
+UNITS = {"damping": "N m s/rad", "coulomb": "N m", "motor_inertia": "kg m^2", "position_noise": "rad",
+         "velocity_noise": "rad/s", "torque_noise": "N m", "torque_response": "", "delay": "s"}
+
+
+def disturbance_text(settings: dict) -> str:
+    """The settings of a run's Disturbances that differ from the defaults, with their units."""
+    from spong_mj.disturb import Disturbances
+
+    default = dataclasses.asdict(Disturbances())
+    parts = []
+    for name, unit in UNITS.items():
+        v = settings[name]
+        if v != default[name]:
+            value = ", ".join(f"{a:g}" for a in v) if isinstance(v, (tuple, list)) else f"{v:g}"
+            parts.append(f"{name.replace('_', ' ')} {value}{' ' + unit if unit else ''}")
+    if settings["pulses"]:
+        parts.append("torque pulses")
+    return ", ".join(parts) + f" (seed {settings['seed']})"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,6 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_controller_args(parser)
     add_run_args(parser, duration=20.0)
     add_model_args(parser)
+    add_plant_set_arg(parser)
+    add_disturbance_args(parser)
     parser.add_argument("--engine", choices=ENGINES, default="mujoco",
                         help="mujoco: MuJoCo C, float64 (default); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
@@ -68,13 +102,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     x0 = parse_state(args.x0)
     out = check_writable(args.out, (".npz",)) if args.out else None
     check_run_memory("--duration", args.duration, args.dt)
-    model = load_model_from_args(args)
+    nominal = load_model_from_args(args)
+    plant_set = plant_set_from_args(args)
+    model = load_model_from_args(args, plant_set) if plant_set else nominal
+    disturbances = disturbances_from_args(args)
+    if disturbances is not None:
+        disturbances.spec(args.dt).check_feedback(config.feedback)
     if args.engine != "mujoco":
         import jax
 
         jax.config.update("jax_enable_x64", True)
     announce_run(model, config, x0, args.duration, args.dt, args.engine)
-    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule())
+    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule(),
+                    controller_model=nominal, disturbances=disturbances)
     print(summary(traj))
     if out:
         save_trajectory(out, traj)

@@ -23,15 +23,17 @@ from spong_mj.cli import (
     add_compile_cache_args,
     add_law_args,
     add_model_args,
+    add_plant_set_arg,
     law_settings,
     load_model_from_args,
     nonnegative_float,
+    plant_set_from_args,
     positive_float,
     positive_int,
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import eval_number, parse_assignment, parse_state, parse_vary
+from spong_mj.cli.parsing import eval_number, parse_state, parse_vary
 from spong_mj.errors import InputError
 from spong_mj.text import table
 
@@ -65,8 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     g.add_argument("--objective", choices=tuple(OBJECTIVES), default="capture_rate", help="default capture_rate")
     g.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
                    help="the plant set (repeatable; the plants are the product; default m2=±10:3, lc2=±10:3, I2=±20:3)")
-    g.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a plant parameter different from the controller's model")
+    add_plant_set_arg(g)
     g.add_argument("--nominal", action="store_true", help="the plant set is the nominal plant alone (no --vary)")
     g.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m] (default none)")
     g.add_argument("--max-time", type=positive_float, default=math.inf, help="a capture after this [s] does not count")
@@ -117,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     options = dict(
         objective=args.objective, fixed=law_settings(args, law), ranges=dict(parse_range(r) for r in args.ranges),
         vary=() if args.nominal else [parse_vary(v) for v in args.vary] if args.vary else None,
-        plant_set=dict(parse_assignment(s) for s in args.plant_set), torque_limit=args.torque_limit,
+        plant_set=plant_set_from_args(args), torque_limit=args.torque_limit,
         max_time=args.max_time, min_capture_rate=args.min_capture_rate, duration=args.duration, dt=args.dt,
         x0=None if args.x0 is None else tuple(parse_state(args.x0)), capture=args.capture, feedback=args.feedback,
         engine=args.engine, dtype=args.dtype, population=args.population, sigma0=args.sigma0,
