@@ -207,23 +207,23 @@ def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
     assert off.returncode == 0 and sm.open_map(tmp_path / "off.npz").attrs["timing"]["compile_cache"]["hits"] == 0
 
 
-def test_user_law_in_the_robustness_ranking(tmp_path):
-    """A user's law is a candidate of the robustness study, from Python and from the command line."""
+def test_user_law_in_the_robustness_ranking(tmp_path, capsys):
+    """A user's law is a candidate of the robustness ranking (the command runs `rank_robustness`), its
+    row the share of the plants that simulate() captures one by one."""
+    from spong_mj.cli.robustness import main
+
     model = sm.load_model()
     plants = sm.robustness.plant_set_values(model, [("m2", 10.0, 2)], {})
-    rows = sm.rank_robustness(model, plants, extra=[("pump", userlaws.BANG_BANG, {"u": 30.0})], engine="analytic",
-                              duration=8.0)
-    pump = next(r for r in rows if r["candidate"] == "pump")
     direct = [sm.simulate(userlaws.BANG_BANG, u=30.0, duration=8.0, plant_set={"m2": m2}, engine="analytic",
                           dtype="float32").captured for m2 in plants["m2"]]
-    assert pump["law"] == "bang_bang" and pump["n_plants"] == 2 and pump["captured_fraction"] == np.mean(direct)
     out = tmp_path / "r.json"
-    proc = subprocess.run([sys.executable, "-m", "spong_mj.robustness", "--vary", "m2=±10:2", "--engine", "analytic",
-                           "--controller", "userlaws:BANG_BANG", "--gain", "u=30", "--duration", "8", "--out",
-                           str(out)], capture_output=True, text=True, env=USER_ENV)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["--vary", "m2=±10:2", "--engine", "analytic", "--controller", "userlaws:BANG_BANG", "--gain", "u=30",
+                 "--duration", "8", "--out", str(out)]) == 0
+    assert "  bang_bang (u 30): " in capsys.readouterr().out
     report = json.loads(out.read_text())
-    assert any(r["law"] == "bang_bang" and r["captured_fraction"] == pump["captured_fraction"] for r in report["rows"])
+    pump = next(r for r in report["rows"] if r["law"] == "bang_bang")
+    assert pump["n_plants"] == 2 and pump["captured_fraction"] == np.mean(direct)
+    assert {r["law"] for r in report["rows"]} == {"pfl1", "pfl2", "energy", "bang_bang"}
 
 
 @pytest.mark.parametrize("feedback", ["continuous", "zoh"])

@@ -84,7 +84,7 @@ def test_mjx_terms_match_mujoco_c_float64(model):
     from spong_mj.coords import paper_to_mujoco
 
     qpos, qvel = paper_to_mujoco(jnp.asarray(states[0]))
-    full = mjx.forward(mx, dx.replace(qpos=qpos, qvel=qvel))
+    full = jax.jit(mjx.forward)(mx, dx.replace(qpos=qpos, qvel=qvel))
     M_f, b_f = mjx_mass_and_bias(mx, full)
     np.testing.assert_allclose(M_f, M_j[0], rtol=1e-12)
     np.testing.assert_allclose(b_f, b_j[0], rtol=1e-12)

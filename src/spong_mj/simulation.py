@@ -28,7 +28,8 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     x0: (q1, q2, dq1, dq2) [rad, rad/s] in paper coordinates.  engine: 'mujoco' (MuJoCo C,
     float64), 'mjx' or 'analytic' (JAX, `dtype`; float64 runs under jax.enable_x64 without
     changing the global flag).  model: an AcrobotModel or an MJCF path (default: the packaged
-    model) with `set` parameters (plant and controller); plant_set: the simulated plant's only.
+    model) with `set` parameters (plant and controller); plant_set: the simulated plant's only (the
+    controller keeps the nominal model: its M and bias in the torque, its LQR, as in a robustness map).
     capture: RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture; release: x~'Sx~ above which the
     supervisor returns to swing-up; torque_limit [N m]; feedback 'continuous' or 'zoh'.
     window, tol, hold_tol: the success rule (`SuccessRule`).  disturbances: a
