@@ -50,9 +50,12 @@ def main() -> int:
     n = round(st.duration / st.dt)
     spec = leaderboard.CostSpec(n_samples=n, dt=st.dt, l1=model.params.l1, l2=model.params.l2,
                                 height=leaderboard.HEIGHT * (model.params.l1 + model.params.l2))
-    times, agree, checked = [], 0, 0
+    times, agree, checked, skipped = [], 0, 0, 0
     for i in sample:
         plant, dist = scoring.cell_run(p, int(i), model.params.as_dict())
+        if plant.get("I1", 1.0) <= 0 or plant.get("I2", 1.0) <= 0:  # a level of the model criterion that MuJoCo
+            skipped += 1  # refuses: the leaderboard keeps the joint's inertia, the centre-of-mass one turns < 0
+            continue
         t = time.perf_counter()
         run = sm.simulate(args.controller, duration=n * st.dt, dt=st.dt, x0=st.x0, engine="mujoco", feedback="zoh",
                           torque_limit=scores["torque_limit"], disturbances=dist, plant_set=plant or None)
@@ -65,7 +68,8 @@ def main() -> int:
     per_run = float(np.mean(times))
     serial_s = per_run * p.n_cells
     print(f"serial on MuJoCo C: {len(times)} sampled runs, {per_run:.2f} s each -> {serial_s:.0f} s for the"
-          f" card's {p.n_cells} runs ({serial_s / batch_s:.0f}x the batch); {agree} of {checked} single-run verdicts agree")
+          f" card's {p.n_cells} runs ({serial_s / batch_s:.0f}x the batch); {agree} of {checked} single-run verdicts agree"
+          f" ({skipped} cells of a negative centre-of-mass inertia, which MuJoCo refuses, skipped)")
     report = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
               "controller": args.controller, "batch_whole_command_s": batch_s, "rollouts": p.n_cells,
               "serial_per_run_s": per_run, "serial_card_s_estimated": serial_s, "serial_sample": len(times),
