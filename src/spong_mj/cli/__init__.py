@@ -181,18 +181,18 @@ def plant_set_from_args(args) -> dict[str, float]:
     return dict(parse_assignment(s, "--plant-set") for s in args.plant_set)
 
 
-# the flags of `spong_mj.disturb.Disturbances`: (flag, field, argparse type, metavar, help)
+# the flags of `spong_mj.disturb.Disturbances`: (flag, field, argparse type, metavar, help, unit)
 DISTURBANCE_FLAGS = (
-    ("--damping", "damping", str, "B1,B2", "viscous damping of the shoulder, elbow [N m s/rad]"),
-    ("--coulomb", "coulomb", str, "C1,C2", "Coulomb friction of the shoulder, elbow, as c atan(100 dq) [N m]"),
+    ("--damping", "damping", str, "B1,B2", "viscous damping of the shoulder, elbow", "N m s/rad"),
+    ("--coulomb", "coulomb", str, "C1,C2", "Coulomb friction of the shoulder, elbow, as c atan(100 dq)", "N m"),
     ("--motor-inertia", "motor_inertia", nonnegative_float, "IR",
-     "the elbow motor's rotor inertia, through the gear ratio {gear:g} [kg m^2]"),
-    ("--position-noise", "position_noise", nonnegative_float, "SIGMA", "std of the measured angles [rad]"),
-    ("--velocity-noise", "velocity_noise", nonnegative_float, "SIGMA", "std of the measured rates [rad/s]"),
-    ("--torque-noise", "torque_noise", nonnegative_float, "SIGMA", "std of the torque's noise [N m]"),
+     "the elbow motor's rotor inertia, through the gear ratio {gear:g}", "kg m^2"),
+    ("--position-noise", "position_noise", nonnegative_float, "SIGMA", "std of the measured angles", "rad"),
+    ("--velocity-noise", "velocity_noise", nonnegative_float, "SIGMA", "std of the measured rates", "rad/s"),
+    ("--torque-noise", "torque_noise", nonnegative_float, "SIGMA", "std of the torque's noise", "N m"),
     ("--torque-response", "torque_response", positive_float, "K",
-     "first-order response tau = tau_prev + K (tau_des - tau_prev) per step (1: ideal)"),
-    ("--delay", "delay", nonnegative_float, "SECONDS", "measurement delay [s], a whole number of steps"),
+     "first-order response tau = tau_prev + K (tau_des - tau_prev) per step (1: ideal)", ""),
+    ("--delay", "delay", nonnegative_float, "SECONDS", "measurement delay, a whole number of steps", "s"),
 )
 
 
@@ -201,8 +201,8 @@ def add_disturbance_args(parser) -> None:
 
     g = parser.add_argument_group("disturbances (spong_mj.disturb; all off by default; noise, delay and the"
                                   " torque's response model a sampled controller: --feedback zoh)")
-    for flag, _, kind, metavar, text in DISTURBANCE_FLAGS:
-        g.add_argument(flag, type=kind, metavar=metavar, help=text.format(gear=GEAR_RATIO))
+    for flag, _, kind, metavar, text, unit in DISTURBANCE_FLAGS:
+        g.add_argument(flag, type=kind, metavar=metavar, help=text.format(gear=GEAR_RATIO) + (f" [{unit}]" if unit else ""))
 
     p = Pulses()
     g.add_argument("--pulses", action="store_true",

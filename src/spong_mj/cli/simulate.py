@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from spong_mj.cli import (
+    DISTURBANCE_FLAGS,
     Parser,
     add_compile_cache_args,
     add_controller_args,
@@ -65,17 +66,13 @@ def summary(traj: Trajectory) -> str:
     return head + " " + body + tail
 
 
-UNITS = {"damping": "N m s/rad", "coulomb": "N m", "motor_inertia": "kg m^2", "position_noise": "rad",
-         "velocity_noise": "rad/s", "torque_noise": "N m", "torque_response": "", "delay": "s"}
-
-
 def disturbance_text(settings: dict) -> str:
     """The settings of a run's Disturbances that differ from the defaults, with their units."""
     from spong_mj.disturb import Disturbances
 
     default = dataclasses.asdict(Disturbances())
     parts = []
-    for name, unit in UNITS.items():
+    for _, name, _, _, _, unit in DISTURBANCE_FLAGS:
         v = settings[name]
         if v != default[name]:
             value = ", ".join(f"{a:g}" for a in v) if isinstance(v, (tuple, list)) else f"{v:g}"
