@@ -33,8 +33,6 @@ timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep 
   --out m.npz
 # issue 5/7: where a robustness map's time goes (each disturbance group alone), then the map's whole command
 python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail -n 9
-for bw in "64 2" "128 2" "256 8" "128 4"; do  # the fused kernel's cells per program and warps, on a 64 x 64 map
-  set -- $bw; python3 $ROOT/bench/score_groups.py --n 64 --block $1 --warps $2 2>&1 | tail -n 8; done
 timed map_pfl1_128 python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
   --no-progress --out pfl1_robustness.npz
 timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
@@ -67,3 +65,5 @@ json.dump(rows, open(f"{out}/gpu_scores.json", "w"), indent=1)
 PY
 cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null
 cp /tmp/run/cards.log "$OUT"/ 2>/dev/null
+for bw in "64 2" "128 2" "256 8" "128 4"; do  # the fused kernel's cells per program and warps, on a 64 x 64 map
+  set -- $bw; python3 $ROOT/bench/score_groups.py --n 64 --block $1 --warps $2 2>&1 | tail -n 8; done
