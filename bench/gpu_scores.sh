@@ -15,19 +15,13 @@ timed() {  # label, command...: whole-command wall time and the command's last l
   wall=$( { time "$@" > "/tmp/run/$label.log" 2>&1 ; } 2>&1 )
   echo "== $label: whole command $wall s"; tail -n 4 "/tmp/run/$label.log"
 }
-# issue 3/7: where start-up goes (JAX + CUDA, the first transfer, with and without XLA's preallocation)
-for pre in true false; do XLA_PYTHON_CLIENT_PREALLOCATE=$pre python3 -c "
-import time; t0=time.perf_counter(); import jax, numpy as np; t1=time.perf_counter(); jax.devices(); t2=time.perf_counter()
-jax.device_put(np.ones(4, np.float32)).block_until_ready(); t3=time.perf_counter()
-print('prealloc $pre: import jax %.2f s, devices %.2f s, first transfer %.2f s' % (t1-t0, t2-t1, t3-t2))"; done
+# issue 3/7: the import time of the sweep command, the large preset on both engines (cold, cached, profiled)
 python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
 timed analytic_cold python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --out a.npz
 timed analytic_warm python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --force --out a.npz
 python3 -m cProfile -o /tmp/run/analytic.prof -m spong_mj.sweep --preset large --engine analytic --no-progress \
   --force --out a.npz > /dev/null 2>&1
 python3 -c "import pstats; pstats.Stats('/tmp/run/analytic.prof').sort_stats('cumulative').print_stats(28)" | tail -n 36
-timed analytic_warm_prealloc env XLA_PYTHON_CLIENT_PREALLOCATE=true python3 -m spong_mj.sweep --preset large \
-  --engine analytic --no-progress --force --out a.npz
 timed mjx_cold env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --out m.npz
 timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --force \
   --out m.npz
@@ -39,15 +33,11 @@ timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:1
   --no-progress --force --out pfl1_robustness.npz
 timed cards python3 -m spong_mj.score --out cards
 head -n 12 /tmp/run/cards.log
-timed map_energy_32_xla python3 -m spong_mj.sweep --controller energy --k1 0.25:4:32 --k3 5:60:32 --k2 2 \
-  --score robustness --kernel xla --no-progress --out energy32_xla.npz
-timed map_energy_32_pallas python3 -m spong_mj.sweep --controller energy --k1 0.25:4:32 --k3 5:60:32 --k2 2 \
-  --score robustness --no-progress --out energy32_pallas.npz
 python3 - "$OUT" <<'PY'
 import json, sys, numpy as np, spong_mj as sm
 out = sys.argv[1]
 rows = {}
-for name in ("pfl1_robustness", "energy32_xla", "energy32_pallas"):
+for name in ("pfl1_robustness",):
     try:
         ds = sm.open_map(f"/tmp/run/{name}.npz")
     except Exception as exc:
@@ -58,12 +48,9 @@ for name in ("pfl1_robustness", "energy32_xla", "energy32_pallas"):
     rows[name] = {"cells": int(ds["robustness"].size), "rollouts": int(n), "wall_s": t["wall_s"], "run_s": t["run_s"],
                   "steps_per_s": n * steps / t["run_s"], "best": float(np.nanmax(ds["robustness"].values))}
     print(name, rows[name])
-a, b = sm.open_map("/tmp/run/energy32_xla.npz"), sm.open_map("/tmp/run/energy32_pallas.npz")
-print("xla vs pallas robustness identical:", np.array_equal(a["robustness"].values, b["robustness"].values),
-      "max diff", float(np.abs(a["robustness"].values - b["robustness"].values).max()))
 json.dump(rows, open(f"{out}/gpu_scores.json", "w"), indent=1)
 PY
 cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null
 cp /tmp/run/cards.log "$OUT"/ 2>/dev/null
-for bw in "64 2" "128 2" "256 8" "128 4"; do  # the fused kernel's cells per program and warps, on a 64 x 64 map
+for bw in "64 2" "256 8"; do  # the fused kernel's cells per program and warps, on a 64 x 64 map
   set -- $bw; python3 $ROOT/bench/score_groups.py --n 64 --block $1 --warps $2 2>&1 | tail -n 8; done
