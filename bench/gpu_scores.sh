@@ -15,6 +15,12 @@ timed() {  # label, command...: whole-command wall time and the command's last l
   wall=$( { time "$@" > "/tmp/run/$label.log" 2>&1 ; } 2>&1 )
   echo "== $label: whole command $wall s"; tail -n 4 "/tmp/run/$label.log"
 }
+# issue 5/7: where a robustness map's time goes (each disturbance group alone), then the map's whole command
+python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail -n 9
+timed map_pfl1_128 python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
+  --no-progress --out pfl1_robustness.npz
+timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
+  --no-progress --force --out pfl1_robustness.npz
 # issue 3/7: the import time of the sweep command, the large preset on both engines (cold, cached, profiled)
 python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
 timed analytic_cold python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --out a.npz
@@ -25,14 +31,6 @@ python3 -c "import pstats; pstats.Stats('/tmp/run/analytic.prof').sort_stats('cu
 timed mjx_cold env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --out m.npz
 timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --force \
   --out m.npz
-# issue 5/7: where a robustness map's time goes (each disturbance group alone), then the map's whole command
-python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail -n 9
-timed map_pfl1_128 python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
-  --no-progress --out pfl1_robustness.npz
-timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
-  --no-progress --force --out pfl1_robustness.npz
-timed cards python3 -m spong_mj.score --out cards
-head -n 12 /tmp/run/cards.log
 python3 - "$OUT" <<'PY'
 import json, sys, numpy as np, spong_mj as sm
 out = sys.argv[1]
@@ -51,6 +49,3 @@ for name in ("pfl1_robustness",):
 json.dump(rows, open(f"{out}/gpu_scores.json", "w"), indent=1)
 PY
 cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null
-cp /tmp/run/cards.log "$OUT"/ 2>/dev/null
-for bw in "64 2" "256 8"; do  # the fused kernel's cells per program and warps, on a 64 x 64 map
-  set -- $bw; python3 $ROOT/bench/score_groups.py --n 64 --block $1 --warps $2 2>&1 | tail -n 8; done
