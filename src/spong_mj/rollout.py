@@ -21,7 +21,9 @@ the torque applied from them; their metrics fold into `spong_mj.metrics`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import operator
 from typing import NamedTuple
 
 import jax
@@ -92,6 +94,19 @@ STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
 
 
 # --- JAX rollout ----------------------------------------------------------------------
+
+
+def batched_like(tree, shape, *inputs):
+    """`tree` with each array leaf tied to the traced leaves of `inputs` of the cells' `shape` by a select
+    between two copies of itself (the value unchanged; XLA drops the select).  Under vmap a loop's
+    initial carry then has the batching of the rollout's inputs, and the loop's batching rule traces
+    its body once, where a carry built from constants makes it re-trace the body until the batching
+    settles (the MJX map's trace took 2.1 s instead of 1.1 s)."""
+    leaves = [a for a in jax.tree_util.tree_leaves(inputs) if isinstance(a, jax.core.Tracer) and a.shape == shape]
+    if not leaves:
+        return tree
+    flag = functools.reduce(operator.or_, [a != a for a in leaves])  # NaN anywhere: the value does not matter
+    return jax.tree_util.tree_map(lambda a: jnp.where(flag, a, a) if isinstance(a, jax.Array) else a, tree)
 
 
 class Carry(NamedTuple):
@@ -206,6 +221,7 @@ def rollout(
         zero = VEC.zeros_like(x)
         state = (zero, zero, jnp.zeros(cell_shape, dtype) if tau is None else tau)
         if engine.name == "mjx":  # a loop over the stages: MJX's graph is compiled once, not four times
+            state = batched_like(state, cell_shape, x, mode, external)
             state, taus = jax.lax.scan(lambda s, j: stage(x, mode, s, j, external), state, jnp.arange(4))
             tau_at_x = taus[0]
         else:  # unrolled: XLA fuses the four stages with the rest of the step
@@ -234,7 +250,7 @@ def rollout(
     history = jnp.broadcast_to(x0.stacked(), (n_history, 4)).astype(dtype) if ring else (x0,) * n_history
     tau0 = jnp.zeros(cell_shape, dtype) if dist.actuator else None
     costs0 = None if costs is None else leaderboard.start_costs(x0)
-    carry = Carry(x0, mode0, tally0, history, tau0, costs0)
+    carry = batched_like(Carry(x0, mode0, tally0, history, tau0, costs0), cell_shape, plant, gains, nominal, x0, dv)
     if record:
         carry, traj = jax.lax.scan(body, carry, jnp.arange(n_steps + 1, dtype=jnp.int32), unroll=unroll)
         traj = (traj[0].stacked(), *traj[1:])
