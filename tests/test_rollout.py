@@ -143,3 +143,22 @@ def test_simulate_refuses_bad_state_and_engine(model):
         simulate(model, cfg, [0, 0, np.nan, 0], 1.0)
     with pytest.raises(InputError, match="engine 'gpu' unknown"):
         simulate(model, cfg, X0, 1.0, engine="gpu")
+
+
+
+def test_batched_like_batches_the_carry_and_keeps_its_value():
+    """The loops' initial carries are batched like the inputs under vmap (so vmap batches a loop's
+    body in one pass), with their values, NaN and -0.0 included, unchanged."""
+    from spong_mj.rollout import batched_like
+
+    carry = (jnp.float32(-0.0), jnp.asarray([1.0, jnp.nan]), jnp.int32(3), jnp.bool_(True))
+    gains = jnp.asarray([1.0, jnp.nan, -2.0])
+    with pytest.raises(ValueError):  # out_axes=None: only an unbatched result may come out
+        jax.vmap(lambda g: batched_like(carry, (), g), out_axes=None)(gains)
+    assert jax.vmap(lambda g: carry, out_axes=None)(gains) is not None  # a constant carry stays unbatched
+    out = jax.vmap(lambda g: batched_like(carry, (), g))(gains)
+    for a, b in zip(out, carry):
+        want = np.broadcast_to(np.asarray(b), (3, *np.shape(b)))
+        np.testing.assert_array_equal(np.asarray(a), want)
+        assert np.asarray(a).dtype == np.asarray(b).dtype
+    assert np.all(np.signbit(np.asarray(out[0])))
