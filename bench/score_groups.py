@@ -57,17 +57,14 @@ def main() -> None:
           f" {scorer.steps} steps each; chunk {scorer.chunk_cells} runs; block {batch.BLOCK}, {fused.NUM_WARPS} warps")
     rows = []
     for (runner, idx), (spec, _) in zip(scorer.runners, p.groups):
-        per_call = max(1, min(n_settings, scorer.chunk_cells // len(idx)))
         names = sorted({p.criteria[c] if c >= 0 else "performance" for c in p.criterion[idx]})
+        batches = [inputs for _, _, inputs in scorer.batches(idx, gains, n_settings)]
         t0 = time.perf_counter()
-        compiled = runner.compile(per_call * len(idx))
+        compiled = runner.compile(len(next(iter(batches[0].values()))))
         t_compile = time.perf_counter() - t0
         t0 = time.perf_counter()
-        for lo in range(0, n_settings, per_call):
-            picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)
-            batch = {k: np.tile(v[idx], per_call) for k, v in p.inputs.items()}
-            batch.update({k: np.repeat(gains[k][picks], len(idx)) for k in scorer.names})
-            runner(batch, compiled)
+        for inputs in batches:
+            runner(inputs, compiled)
         t_run = time.perf_counter() - t0
         runs = n_settings * len(idx)
         on = [name for name in DisturbanceSpec._fields if getattr(spec, name)]

@@ -225,6 +225,16 @@ class Scorer:
                 self.config.replace(**{k: float(gains[k][pick(gains[k])])})
         return n
 
+    def batches(self, idx: np.ndarray, gains: Mapping[str, np.ndarray], n_settings: int):
+        """The batches of the group of plan cells idx: (first setting, settings in it, inputs), each at most
+        chunk_cells runs (whole settings x idx), the last padded with the last setting."""
+        per_call = max(1, min(n_settings, self.chunk_cells // len(idx)))
+        for lo in range(0, n_settings, per_call):
+            picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)
+            batch = {k: np.tile(v[idx], per_call) for k, v in self.plan.inputs.items()}
+            batch.update({k: np.repeat(gains[k][picks], len(idx)) for k in self.names})
+            yield lo, min(per_call, n_settings - lo), batch
+
     def __call__(self, gains: Mapping[str, Sequence[float]] | None = None,
                  progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
         import jax
@@ -236,12 +246,7 @@ class Scorer:
         done = 0
         with jax.enable_x64(self.dtype == "float64"):
             for runner, idx in self.runners:
-                per_call = max(1, min(n_settings, self.chunk_cells // len(idx)))
-                for lo in range(0, n_settings, per_call):
-                    picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)  # the last batch padded
-                    batch = {k: np.tile(v[idx], per_call) for k, v in p.inputs.items()}
-                    batch.update({k: np.repeat(gains[k][picks], len(idx)) for k in self.names})
-                    n = min(per_call, n_settings - lo)
+                for lo, n, batch in self.batches(idx, gains, n_settings):
                     for k, v in runner(batch).items():
                         if k not in results:
                             results[k] = np.empty((n_settings, p.n_cells), v.dtype)
