@@ -20,7 +20,7 @@ python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail 
 timed map_pfl1_128 python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
   --no-progress --out pfl1_robustness.npz
 timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
-  --no-progress --force --out pfl1_robustness.npz
+  --no-progress --out pfl1_robustness_again.npz
 # issue 3/7: the import time of the sweep command, the large preset on both engines (cold, cached, profiled)
 python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
 timed analytic_cold python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --out a.npz
@@ -35,7 +35,7 @@ python3 - "$OUT" <<'PY'
 import json, sys, numpy as np, spong_mj as sm
 out = sys.argv[1]
 rows = {}
-for name in ("pfl1_robustness",):
+for name in ("pfl1_robustness", "pfl1_robustness_again"):
     try:
         ds = sm.open_map(f"/tmp/run/{name}.npz")
     except Exception as exc:
@@ -45,7 +45,11 @@ for name in ("pfl1_robustness",):
     t = ds.attrs["timing"]
     rows[name] = {"cells": int(ds["robustness"].size), "rollouts": int(n), "wall_s": t["wall_s"], "run_s": t["run_s"],
                   "steps_per_s": n * steps / t["run_s"], "best": float(np.nanmax(ds["robustness"].values))}
+    rows[name]["programs"] = t.get("programs")
     print(name, rows[name])
+if len(rows) == 2:  # the cached run (programs loaded, not traced) gives the same map
+    a, b = (sm.open_map(f"/tmp/run/{n}.npz") for n in rows)
+    print("cached map identical:", all(np.array_equal(a[k].values, b[k].values, equal_nan=True) for k in a.data_vars))
 json.dump(rows, open(f"{out}/gpu_scores.json", "w"), indent=1)
 PY
 cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null

@@ -188,8 +188,8 @@ print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
 
 
 def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
-    """A repeated command loads its compiled program from JAX's persistent cache (counted by JAX's own
-    monitoring events, recorded in meta['timing']['compile_cache'])."""
+    """A repeated command loads its traced program (`spong_mj.programs`) and its compiled program from
+    JAX's persistent cache (counted by JAX's own monitoring events, recorded in meta['timing'])."""
     env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
     env.pop("JAX_ENABLE_X64", None)
     counts = []
@@ -199,8 +199,10 @@ def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
                                "--duration", "1", "--window", "0.5", "--engine", "analytic", "--no-progress",
                                "--out", str(out)], capture_output=True, text=True, env=env)
         assert proc.returncode == 0, proc.stderr
-        counts.append(sm.open_map(out).attrs["timing"]["compile_cache"])
-    assert counts == [{"hits": 0, "misses": 1}, {"hits": 1, "misses": 0}]
+        timing = sm.open_map(out).attrs["timing"]
+        counts.append((timing["compile_cache"], timing["program"]))
+    # the second run neither traces (the exported program is loaded) nor compiles (XLA's cache)
+    assert counts == [({"hits": 0, "misses": 1}, "exported"), ({"hits": 1, "misses": 0}, "loaded")]
     off = subprocess.run([sys.executable, "-m", "spong_mj.sweep", "--kp", "20:44:2", "--kd", "5:11:2", "--duration",
                           "1", "--window", "0.5", "--engine", "analytic", "--no-progress", "--no-compile-cache",
                           "--out", str(tmp_path / "off.npz")], capture_output=True, text=True, env=env)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import Mapping, Sequence
 
 import jax
@@ -28,6 +29,7 @@ from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.errors import InputError
+from spong_mj.programs import ProgramCache, default_folder, model_digest
 from spong_mj.params import PLANT_AXES, AcrobotParams, lumped_constants
 from spong_mj.rollout import (
     Plant,
@@ -98,7 +100,9 @@ class BatchRunner:
     """Runs batches of cells: `runner(inputs)` with inputs[name] of shape (B,) ((B, 4) for x0).
 
     The batch is padded to a multiple of the device count and sharded across all
-    local JAX devices along its only axis.
+    local JAX devices along its only axis.  programs: where compiled batches keep their
+    exported programs (`spong_mj.programs`): True (default) for a folder in JAX's persistent
+    compilation cache when that cache is on, a folder, or None (trace every time).
     """
 
     def __init__(
@@ -106,7 +110,7 @@ class BatchRunner:
         x0=None, engine: str = "mjx", dtype="float32", rule: SuccessRule = SuccessRule(),
         noise_sigma: float = 0.0, delay: int = 0, unroll: int = 1, controller_params: AcrobotParams | None = None,
         kernel: str = "auto", disturbances: Disturbances | None = None, disturbance: DisturbanceSpec = NO_DISTURBANCE,
-        costs: CostSpec | None = None,
+        costs: CostSpec | None = None, programs: str | Path | None | bool = True,
     ):
         mappable = config.law.number_names() + ("rho",)
         for name in cells.gains:
@@ -156,6 +160,15 @@ class BatchRunner:
         else:
             base = cast_floats(base, self.dtype)
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
+        # what the program depends on besides the code and the inputs' shapes (`spong_mj.programs`)
+        self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config, cells=cells, duration=duration, dt=dt, x0=x0_fixed,
+                             engine=engine, dtype=str(np.dtype(self.dtype)), rule=rule, noise_sigma=float(noise_sigma),
+                             delay=int(delay), unroll=unroll, controller_params=controller_params, kernel=self.kernel,
+                             disturbances=disturbances, disturbance=disturbance, costs=costs)
+        folder = default_folder() if programs is True else Path(programs) if programs else None
+        self.programs = None if folder is None else ProgramCache(folder)
+        self.program = None  # how the last compile got its program: 'loaded', 'exported', 'traced'
+        self._compiled: dict[int, object] = {}
 
         def cell(values: dict) -> Verdict:
             g = with_values(base_gains, {k: values[k] for k in cells.gains})
@@ -176,11 +189,12 @@ class BatchRunner:
         self._sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("cells"))
         if self.kernel == "pallas":
             interpret = self.devices[0].platform != "gpu"
-            self._fn = jax.jit(jax.shard_map(lambda values: fused_cells(cell, values, interpret=interpret), mesh=mesh,
-                                             in_specs=jax.sharding.PartitionSpec("cells"),
-                                             out_specs=jax.sharding.PartitionSpec("cells"), check_vma=False))
+            cells_fn = jax.shard_map(lambda values: fused_cells(cell, values, interpret=interpret), mesh=mesh,
+                                     in_specs=jax.sharding.PartitionSpec("cells"),
+                                     out_specs=jax.sharding.PartitionSpec("cells"), check_vma=False)
         else:
-            self._fn = jax.jit(jax.vmap(cell))
+            cells_fn = jax.vmap(cell)
+        self._fn = jax.jit(lambda values: tuple(cells_fn(values)))  # a plain tuple: what jax.export serializes
 
     @property
     def steps_per_cell(self) -> int:
@@ -208,17 +222,24 @@ class BatchRunner:
         return out
 
     def compile(self, size: int):
-        """Compile for batches of `size` cells (returns the compiled executable)."""
-        names = self.cells.names()
-        shapes = {n: jax.ShapeDtypeStruct((self.pad(size), 4) if n == "x0" else (self.pad(size),),
-                                          input_dtype(n, self.dtype), sharding=self._sharding)
-                  for n in names}
-        return self._fn.lower(shapes).compile()
+        """Compile for batches of `size` cells (returns the compiled executable): the program is loaded
+        from `programs` (a folder of exported programs) when it was saved there, else traced (and saved);
+        `self.program` says which."""
+        padded = self.pad(size)
+        if padded not in self._compiled:
+            shapes = {n: jax.ShapeDtypeStruct((padded, 4) if n == "x0" else (padded,), input_dtype(n, self.dtype),
+                                              sharding=self._sharding)
+                      for n in self.cells.names()}
+            if self.programs is None:
+                self._compiled[padded], self.program = self._fn.lower(shapes).compile(), "traced"
+            else:
+                self._compiled[padded], self.program = self.programs.compile(self._fn, shapes, self._program)
+        return self._compiled[padded]
 
     def __call__(self, inputs: Mapping[str, np.ndarray], compiled=None) -> dict[str, np.ndarray]:
         names = self.cells.names()
         size = len(np.asarray(inputs[names[0]])) if names else 1
-        fn = compiled or self._fn
+        fn = compiled or self.compile(size)
         out = fn(self.device_inputs(inputs))
         names = Verdict._fields + (Costs._fields if self.costs is not None else ())
         return {k: np.asarray(v)[:size] for k, v in zip(names, out)}

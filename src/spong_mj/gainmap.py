@@ -259,7 +259,7 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         "plant_axes_are_factors": bool(plant_names),
         "timing": {"setup_s": t_setup, "compile_s": t_compile if compiled is not None else 0.0, "run_s": t_run,
                    "cells_run": ran, "resumed_chunks": len(resumed), "processes": n_processes,
-                   "compile_cache": cache,
+                   "compile_cache": cache, "program": runner.program if compiled is not None else None,
                    "steps_per_s": ran * steps / t_run if t_run > 0 else None},
         **provenance(),
     }

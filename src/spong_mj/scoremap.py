@@ -17,6 +17,7 @@ import numpy as np
 
 from spong_mj import leaderboard
 from spong_mj.errors import InputError
+from spong_mj.programs import program_counts
 from spong_mj.scoring import Scorer
 
 SCORES = ("performance", "robustness")
@@ -105,7 +106,8 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
             "controller": base.law.name, "fixed_gains": {k: float(v[0]) for k, v in axes.items() if k not in mapped},
             "engine": config.engine, "dtype": config.dtype, "seed": seed, "axes": mapped,
             "runs_per_cell": scorer.plan.n_cells, "model_sha256": model.sha256,
-            "timing": {"wall_s": time.perf_counter() - t0, "run_s": time.perf_counter() - t_run}}
+            "timing": {"wall_s": time.perf_counter() - t0, "run_s": time.perf_counter() - t_run,
+                       "programs": program_counts(runner for runner, _ in scorer.runners)}}
     if score == "performance":
         arrays.pop("robustness")
     ds = map_dataset({k: axes[k] for k in mapped}, arrays, meta)

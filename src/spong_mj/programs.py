@@ -1,0 +1,179 @@
+"""Traced programs kept on disk, so that a repeated command neither traces nor compiles its batch.
+
+JAX's persistent compilation cache skips XLA's compile on a repeated command, but not the tracing
+and lowering before it: for the default map's MJX batch that is about 1.5 s on the 2-core CPU. A
+`ProgramCache` exports a batch's jitted function (`jax.export`) into a folder, under a key that
+fingerprints everything the program depends on: the runner's arguments, the input shapes and
+shardings, the devices, x64, and the versions of spong_mj's source, JAX, jaxlib, MuJoCo, MJX and
+NumPy. A repeated command deserializes it and compiles that (a persistent-cache hit) without
+tracing. An argument the fingerprint cannot describe, such as a user's own law (its code is not
+fingerprinted), means no key: that program is traced every time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+FOLDER = "spong_mj-programs"  # inside JAX's persistent compilation cache folder
+SUFFIX = ".jaxexport"
+PACKAGE = __name__.rsplit(".", 1)[0]
+# custom calls that a program of this package may hold: the fused kernel's Triton call on a GPU
+CUSTOM_CALLS = ("__gpu$xla.gpu.triton",)
+
+
+class Unkeyable(Exception):
+    """An argument whose fingerprint is unknown (its program is traced every time)."""
+
+
+def fingerprint(obj: Any) -> str:
+    """A canonical text of numbers, strings, containers, dataclasses, NumPy arrays and this package's
+    functions; anything else raises `Unkeyable` (so an unknown object never shares a key)."""
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return repr(obj)
+    if isinstance(obj, float):
+        return "nan" if math.isnan(obj) else repr(obj)
+    if isinstance(obj, (np.ndarray, np.generic)):
+        a = np.asarray(obj)
+        if a.dtype == object:
+            raise Unkeyable("an object array")
+        return f"array({a.dtype.str},{a.shape},{a.tobytes().hex()})"
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        fields = ",".join(f"{f.name}={fingerprint(getattr(obj, f.name))}" for f in dataclasses.fields(obj))
+        return f"{_name(type(obj))}({fields})"
+    if isinstance(obj, (tuple, list)):
+        return f"{_name(type(obj))}[{','.join(fingerprint(v) for v in obj)}]"
+    if isinstance(obj, dict):
+        return "{" + ",".join(f"{fingerprint(k)}:{fingerprint(v)}" for k, v in sorted(obj.items(), key=repr)) + "}"
+    if callable(obj) and getattr(obj, "__module__", "").split(".")[0] == PACKAGE and hasattr(obj, "__qualname__"):
+        # a function made by a factory differs by what it closes over and by its defaults
+        captured = [c.cell_contents for c in getattr(obj, "__closure__", None) or ()]
+        extra = (getattr(obj, "__self__", None), getattr(obj, "__defaults__", None),
+                 getattr(obj, "__kwdefaults__", None), captured)
+        return f"<{obj.__module__}.{obj.__qualname__}{fingerprint(extra)}>"
+    raise Unkeyable(f"{type(obj).__name__} {obj!r}"[:200])
+
+
+def _name(t: type) -> str:
+    if t.__module__.split(".")[0] not in (PACKAGE, "builtins"):
+        raise Unkeyable(f"a {t.__module__}.{t.__qualname__}")
+    return t.__qualname__
+
+
+def program_counts(runners) -> dict[str, int]:
+    """How many of these batch runners got their last program each way ('loaded', 'exported', 'traced')."""
+    counts: dict[str, int] = {}
+    for runner in runners:
+        if runner.program is not None:
+            how = runner.program.split(" (")[0]
+            counts[how] = counts.get(how, 0) + 1
+    return counts
+
+
+def model_digest(mj) -> str:
+    """The SHA-256 of a MuJoCo model as MuJoCo saves it (every field, as it is now)."""
+    import mujoco
+
+    buffer = np.zeros(mujoco.mj_sizeModel(mj), np.uint8)
+    mujoco.mj_saveModel(mj, None, buffer)
+    return hashlib.sha256(buffer).hexdigest()
+
+
+@functools.lru_cache(maxsize=None)
+def environment() -> str:
+    """The digest of spong_mj's source files and the versions of the libraries that trace and lower."""
+    import jax
+    import jaxlib
+    import mujoco
+    from importlib.metadata import PackageNotFoundError, version
+
+    h = hashlib.sha256()
+    root = Path(__file__).parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    try:
+        mjx = version("mujoco-mjx")
+    except PackageNotFoundError:
+        mjx = "none"
+    return f"{h.hexdigest()} jax {jax.__version__} jaxlib {jaxlib.__version__} mujoco {mujoco.__version__}" \
+           f" mjx {mjx} numpy {np.__version__}"
+
+
+def default_folder() -> Path | None:
+    """`spong_mj-programs` inside JAX's persistent compilation cache folder, None when that cache is off
+    (the commands turn it on: `spong_mj.cli.use_compile_cache`)."""
+    import jax
+
+    folder = jax.config.jax_compilation_cache_dir
+    return Path(folder) / FOLDER if folder else None
+
+
+@dataclasses.dataclass(frozen=True)
+class ProgramCache:
+    """Exported programs in `folder`: `compile(fn, args, what)` compiles jitted `fn` for `args`
+    (ShapeDtypeStructs), loading the program saved under the key of (`what`, args, devices,
+    environment) or exporting it there first. Returns (compiled, how): how is 'loaded', 'exported',
+    'traced' (no key: `what` holds something unkeyable) or 'traced (...)' when exporting failed."""
+
+    folder: Path
+
+    def key(self, what: Any, args: Any) -> str:
+        import jax
+
+        devices = [(d.platform, d.device_kind) for d in jax.local_devices()]
+        shapes = [(tuple(a.shape), str(a.dtype), repr(getattr(a, "sharding", None)))
+                  for a in jax.tree_util.tree_leaves(args)]
+        text = "\n".join((environment(), fingerprint(what), repr(jax.tree_util.tree_structure(args)), repr(shapes),
+                          repr(devices), f"x64 {jax.config.jax_enable_x64}", f"processes {jax.process_count()}"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def compile(self, fn: Callable, args: Any, what: Any):
+        import jax
+        from jax import export
+
+        try:
+            path = self.folder / f"{self.key(what, args)}{SUFFIX}"
+        except Unkeyable:
+            return fn.lower(args).compile(), "traced"
+        exported, how = self.load(path), "loaded"
+        if exported is None:
+            try:
+                exported = export.export(fn, disabled_checks=[export.DisabledSafetyCheck.custom_call(c)
+                                                              for c in CUSTOM_CALLS])(args)
+            except Exception as exc:  # a program jax.export cannot serialize still runs, traced
+                return fn.lower(args).compile(), f"traced (not exported: {type(exc).__name__}: {exc})"[:300]
+            self.save(path, exported.serialize())
+            how = "exported"
+        return jax.jit(exported.call).lower(args).compile(), how
+
+    @staticmethod
+    def load(path: Path):
+        """The exported program in `path`, or None (missing, or unreadable: it is exported again)."""
+        from jax import export
+
+        try:
+            return export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a missing, truncated or foreign file is not a program: export it again
+            return None
+
+    @staticmethod
+    def save(path: Path, data: bytes) -> None:
+        """Write `data` whole or not at all (a temporary file renamed); a read-only folder keeps nothing."""
+        tmp = None
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)
+        except OSError:
+            if tmp is not None and os.path.exists(tmp):
+                os.remove(tmp)
