@@ -96,6 +96,6 @@ def test_fingerprints_tell_apart_what_can_change_a_program():
     assert fingerprint(ours[0]) != fingerprint(ours[1]) and fingerprint(ours[0]) == fingerprint(ours[2])
     with pytest.raises(Unkeyable):
         fingerprint(object())
-    import spong_mj.laws as laws
+    from spong_mj import laws
 
     assert fingerprint(laws.pfl1_torque) == fingerprint(laws.pfl1_torque)
