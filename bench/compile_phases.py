@@ -1,5 +1,6 @@
 """Where the default map's compile time goes: set-up, tracing, lowering and XLA's compile (or the
-persistent cache's load), for one batch of the map's cells, in this process.  Prints figures.
+persistent cache's load), for one batch of the map's cells, in this process; then the same batch as the
+commands compile it, its traced program exported or loaded (`spong_mj.programs`).  Prints figures.
 
   python bench/compile_phases.py --cache /tmp/cc     # run twice: the second run is a cache hit
   PYTHONPATH=/path/to/old/src python bench/compile_phases.py --cache /tmp/cc-old   # a baseline
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 
 def main() -> None:
@@ -28,6 +30,7 @@ def main() -> None:
     from spong_mj.batch import BatchRunner, CellSpec, input_dtype
     from spong_mj.mapconfig import sweep_config
     from spong_mj.model import load_model
+    from spong_mj.programs import FOLDER, ProgramCache
 
     config = sweep_config("pfl1", engine=args.engine)
     runner = BatchRunner(load_model(None), config.controller_config(), CellSpec(gains=tuple(config.gain_axes())),
@@ -44,6 +47,11 @@ def main() -> None:
     t4 = time.perf_counter()
     print(f"{args.engine}, {args.devices} CPU devices, {args.cells} cells: imports and set-up {t1 - t0:.2f} s,"
           f" trace {t2 - t1:.2f} s, lower {t3 - t2:.2f} s, compile {t4 - t3:.2f} s")
+    # what the commands do: the exported program of spong_mj.programs, loaded where a run before saved it
+    programs = ProgramCache(Path(args.cache) / FOLDER)
+    t5 = time.perf_counter()
+    _, how = programs.compile(runner._fn, shapes, runner._program)
+    print(f"  through spong_mj.programs: program {how}, then compiled, in {time.perf_counter() - t5:.2f} s")
 
 
 if __name__ == "__main__":

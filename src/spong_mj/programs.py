@@ -4,9 +4,10 @@ JAX's persistent compilation cache skips XLA's compile on a repeated command, bu
 and lowering before it: for the default map's MJX batch that is about 1.5 s on the 2-core CPU. A
 `ProgramCache` exports a batch's jitted function (`jax.export`) into a folder, under a key that
 fingerprints everything the program depends on: the runner's arguments, the input shapes and
-shardings, the devices, x64, and the versions of spong_mj's source, JAX, jaxlib, MuJoCo, MJX and
-NumPy. A repeated command deserializes it and compiles that (a persistent-cache hit) without
-tracing. An argument the fingerprint cannot describe, such as a user's own law (its code is not
+shardings, the devices, x64, and the versions of Python, spong_mj's source, JAX, jaxlib, MuJoCo, MJX,
+NumPy and SciPy (constants such as the LQR gain are computed before tracing and kept in the program).
+A repeated command deserializes it and compiles that (a persistent-cache hit) without tracing.
+An argument the fingerprint cannot describe, such as a user's own law (its code is not
 fingerprinted), means no key: that program is traced every time.
 """
 
@@ -17,6 +18,7 @@ import functools
 import hashlib
 import math
 import os
+import platform
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
@@ -99,12 +101,15 @@ def environment() -> str:
     root = Path(__file__).parent
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
-    try:
-        mjx = version("mujoco-mjx")
-    except PackageNotFoundError:
-        mjx = "none"
-    return f"{h.hexdigest()} jax {jax.__version__} jaxlib {jaxlib.__version__} mujoco {mujoco.__version__}" \
-           f" mjx {mjx} numpy {np.__version__}"
+    versions = []
+    for name in ("mujoco-mjx", "scipy"):  # scipy: the LQR's gain, a constant of the program
+        try:
+            versions.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            versions.append(f"{name} none")
+    return " ".join([h.hexdigest(), f"python {platform.python_version()}", f"jax {jax.__version__}",
+                     f"jaxlib {jaxlib.__version__}", f"mujoco {mujoco.__version__}", f"numpy {np.__version__}",
+                     *versions])
 
 
 def default_folder() -> Path | None:

@@ -374,8 +374,9 @@ def add_batch_args(parser: argparse.ArgumentParser) -> None:
 
 def add_compile_cache_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile-cache", action="store_true", default=None,
-                        help="don't use JAX's persistent compilation cache (default: on, in $SPONG_MJ_COMPILE_CACHE"
-                             " or ~/.cache/spong_mj/jax; SPONG_MJ_COMPILE_CACHE=off turns it off too)")
+                        help="don't use JAX's persistent compilation cache and the traced programs kept in it"
+                             " (default: on, in $SPONG_MJ_COMPILE_CACHE or ~/.cache/spong_mj/jax;"
+                             " SPONG_MJ_COMPILE_CACHE=off turns it off too)")
 
 
 def use_compile_cache(enabled: bool = True) -> str | None:
