@@ -31,6 +31,12 @@ python3 -c "import pstats; pstats.Stats('/tmp/run/analytic.prof').sort_stats('cu
 timed mjx_cold env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --out m.npz
 timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --force \
   --out m.npz
+# experiment: the MJX map's step loop as one CUDA graph (XLA's command buffers for while loops), to see
+# whether its 0.7 ms per step of the batch is kernel launches; same map expected
+timed mjx_cmdbuf env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
+  python3 -m spong_mj.sweep --preset large --no-progress --out m_cmdbuf.npz
+python3 -c "import numpy as np, spong_mj as sm; a, b = sm.open_map('m.npz'), sm.open_map('m_cmdbuf.npz');
+print('command-buffer map identical:', all(np.array_equal(a[k].values, b[k].values, equal_nan=True) for k in a.data_vars))"
 python3 - "$OUT" <<'PY'
 import json, sys, numpy as np, spong_mj as sm
 out = sys.argv[1]
