@@ -69,6 +69,37 @@ def test_a_damaged_program_is_traced_again(model, tmp_path, traces):
     np.testing.assert_array_equal(out["peak_torque"], runner(model, None)(INPUTS)["peak_torque"])
 
 
+def test_what_a_saved_program_cannot_stand_for_is_traced_or_exported_again(model, tmp_path, monkeypatch):
+    """A JAX setting that tracing bakes in gives another key; a saved program that does not compile for
+    these inputs is exported again; a folder that keeps nothing, or a source file newer than the loaded
+    package, is reported as traced."""
+    import jax
+
+    import spong_mj
+    from spong_mj.programs import ProgramCache
+
+    runner(model, tmp_path / "a")(INPUTS)
+    with jax.default_matmul_precision("highest"):
+        precise = runner(model, tmp_path / "a")
+        precise(INPUTS)
+    assert precise.program == "exported" and len(list((tmp_path / "a").glob(f"*{SUFFIX}"))) == 2
+    runner(model, tmp_path / "four")({k: np.append(v, v[0]) for k, v in INPUTS.items()})
+    (four,) = (tmp_path / "four").glob(f"*{SUFFIX}")
+    for path in (tmp_path / "a").glob(f"*{SUFFIX}"):
+        path.write_bytes(four.read_bytes())  # a program for 4 cells where one for 3 is looked for
+    again = runner(model, tmp_path / "a")
+    out = again(INPUTS)
+    assert again.program == "exported" and out["peak_torque"].shape == (3,)
+    monkeypatch.setattr(ProgramCache, "save", staticmethod(lambda path, data: False))
+    unsaved = runner(model, tmp_path / "b")
+    unsaved(INPUTS)
+    assert unsaved.program.startswith("traced (not saved")
+    monkeypatch.setattr(spong_mj, "LOADED_AT", 0.0)  # every source file is newer than the loaded package
+    edited = runner(model, tmp_path / "a")
+    edited(INPUTS)
+    assert edited.program == "traced"
+
+
 def test_a_users_law_is_traced_every_time(model, tmp_path, traces):
     """Its code is not fingerprinted, so it never shares a key: no file, traced each time."""
     for _ in range(2):
@@ -94,6 +125,9 @@ def test_fingerprints_tell_apart_what_can_change_a_program():
     for f in ours:
         f.__module__ = "spong_mj.laws"  # as if made by a factory of the package: what it closes over counts
     assert fingerprint(ours[0]) != fingerprint(ours[1]) and fingerprint(ours[0]) == fingerprint(ours[2])
+    one, two = (lambda: 1), (lambda: 2)  # noqa: E731: two lambdas of one module share their qualified name
+    one.__module__ = two.__module__ = "spong_mj.laws"
+    assert one.__qualname__ == two.__qualname__ and fingerprint(one) != fingerprint(two)
     with pytest.raises(Unkeyable):
         fingerprint(object())
     from spong_mj import laws

@@ -26,8 +26,10 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 from __future__ import annotations
 
 import importlib
+import time
 
 __version__ = "0.1.0"
+LOADED_AT = time.time()  # a source file changed after this is not the code that runs (spong_mj.programs)
 
 _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.model", name) for name in ("load_model", "AcrobotModel")},

@@ -4,11 +4,12 @@ JAX's persistent compilation cache skips XLA's compile on a repeated command, bu
 and lowering before it: for the default map's MJX batch that is about 1.5 s on the 2-core CPU. A
 `ProgramCache` exports a batch's jitted function (`jax.export`) into a folder, under a key that
 fingerprints everything the program depends on: the runner's arguments, the input shapes and
-shardings, the devices, x64, and the versions of Python, spong_mj's source, JAX, jaxlib, MuJoCo, MJX,
-NumPy and SciPy (constants such as the LQR gain are computed before tracing and kept in the program).
-A repeated command deserializes it and compiles that (a persistent-cache hit) without tracing.
-An argument the fingerprint cannot describe, such as a user's own law (its code is not
-fingerprinted), means no key: that program is traced every time.
+shardings, the devices, JAX's settings (x64, matmul precision, the PRNG...), and the versions of
+Python, spong_mj's source, JAX, jaxlib, MuJoCo, MJX, NumPy and SciPy (constants such as the LQR gain
+are computed before tracing and kept in the program). A repeated command deserializes it and
+compiles that (a persistent-cache hit) without tracing. An argument the fingerprint cannot describe,
+such as a user's own law (its code is not fingerprinted), or a source file changed since spong_mj
+was loaded, means no key: that program is traced every time.
 """
 
 from __future__ import annotations
@@ -56,12 +57,30 @@ def fingerprint(obj: Any) -> str:
     if isinstance(obj, dict):
         return "{" + ",".join(f"{fingerprint(k)}:{fingerprint(v)}" for k, v in sorted(obj.items(), key=repr)) + "}"
     if callable(obj) and getattr(obj, "__module__", "").split(".")[0] == PACKAGE and hasattr(obj, "__qualname__"):
-        # a function made by a factory differs by what it closes over and by its defaults
-        captured = [c.cell_contents for c in getattr(obj, "__closure__", None) or ()]
+        # two lambdas of a module share a name: their code tells them apart; a function made by a
+        # factory differs by what it closes over and by its defaults
+        try:
+            captured = [c.cell_contents for c in getattr(obj, "__closure__", None) or ()]
+        except ValueError:  # an empty cell
+            raise Unkeyable(f"{obj.__qualname__} closes over an unset name") from None
+        code = getattr(obj, "__code__", None)
         extra = (getattr(obj, "__self__", None), getattr(obj, "__defaults__", None),
                  getattr(obj, "__kwdefaults__", None), captured)
-        return f"<{obj.__module__}.{obj.__qualname__}{fingerprint(extra)}>"
+        return f"<{obj.__module__}.{obj.__qualname__}{'' if code is None else _code(code)}{fingerprint(extra)}>"
     raise Unkeyable(f"{type(obj).__name__} {obj!r}"[:200])
+
+
+def _code(code) -> str:
+    """A code object's line, bytecode, names and constants (nested code objects the same way)."""
+    def const(c):
+        if isinstance(c, type(code)):
+            return _code(c)
+        if isinstance(c, frozenset):  # its order follows string hashing, which differs per process
+            return "frozenset(" + ",".join(sorted(map(repr, c))) + ")"
+        if isinstance(c, tuple):
+            return "(" + ",".join(map(const, c)) + ")"
+        return repr(c)
+    return f"[{code.co_firstlineno}:{code.co_code.hex()}:{code.co_names}:{const(code.co_consts)}]"
 
 
 def _name(t: type) -> str:
@@ -89,6 +108,19 @@ def model_digest(mj) -> str:
     return hashlib.sha256(buffer).hexdigest()
 
 
+def source_files() -> list[Path]:
+    """spong_mj's source files; `Unkeyable` if one changed after the package was loaded (the code
+    that runs may then not be what the files say, as in a notebook after an edit)."""
+    from spong_mj import LOADED_AT
+
+    root = Path(__file__).parent
+    files = sorted(root.rglob("*.py"))
+    changed = [p.name for p in files if p.stat().st_mtime > LOADED_AT]
+    if changed:
+        raise Unkeyable(f"{changed[0]} changed after spong_mj was loaded")
+    return files
+
+
 @functools.lru_cache(maxsize=None)
 def environment() -> str:
     """The digest of spong_mj's source files and the versions of the libraries that trace and lower."""
@@ -99,7 +131,7 @@ def environment() -> str:
 
     h = hashlib.sha256()
     root = Path(__file__).parent
-    for path in sorted(root.rglob("*.py")):
+    for path in source_files():
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     versions = []
     for name in ("mujoco-mjx", "scipy"):  # scipy: the LQR's gain, a constant of the program
@@ -110,6 +142,14 @@ def environment() -> str:
     return " ".join([h.hexdigest(), f"python {platform.python_version()}", f"jax {jax.__version__}",
                      f"jaxlib {jaxlib.__version__}", f"mujoco {mujoco.__version__}", f"numpy {np.__version__}",
                      *versions])
+
+
+def jax_settings() -> dict[str, Any]:
+    """Every JAX setting as it applies here (contexts such as `jax.default_matmul_precision` included):
+    tracing bakes some into the program (matmul precision, the PRNG, x64, dtype promotion)."""
+    import jax
+
+    return {name: getattr(jax.config, name, value) for name, value in sorted(jax.config.values.items())}
 
 
 def default_folder() -> Path | None:
@@ -136,8 +176,9 @@ class ProgramCache:
         devices = [(d.platform, d.device_kind) for d in jax.local_devices()]
         shapes = [(tuple(a.shape), str(a.dtype), repr(getattr(a, "sharding", None)))
                   for a in jax.tree_util.tree_leaves(args)]
+        source_files()  # unchanged since loaded (environment() read them once)
         text = "\n".join((environment(), fingerprint(what), repr(jax.tree_util.tree_structure(args)), repr(shapes),
-                          repr(devices), f"x64 {jax.config.jax_enable_x64}", f"processes {jax.process_count()}"))
+                          repr(devices), repr(jax_settings()), f"processes {jax.process_count()}"))
         return hashlib.sha256(text.encode()).hexdigest()
 
     def compile(self, fn: Callable, args: Any, what: Any):
@@ -148,15 +189,19 @@ class ProgramCache:
             path = self.folder / f"{self.key(what, args)}{SUFFIX}"
         except Unkeyable:
             return fn.lower(args).compile(), "traced"
-        exported, how = self.load(path), "loaded"
-        if exported is None:
+        exported = self.load(path)
+        if exported is not None:
             try:
-                exported = export.export(fn, disabled_checks=[export.DisabledSafetyCheck.custom_call(c)
-                                                              for c in CUSTOM_CALLS])(args)
-            except Exception as exc:  # a program jax.export cannot serialize still runs, traced
-                return fn.lower(args).compile(), f"traced (not exported: {type(exc).__name__}: {exc})"[:300]
-            self.save(path, exported.serialize())
-            how = "exported"
+                return jax.jit(exported.call).lower(args).compile(), "loaded"
+            except Exception:  # a saved program this JAX cannot compile (a setting outside the key): export again
+                pass
+        try:
+            exported = export.export(fn, disabled_checks=[export.DisabledSafetyCheck.custom_call(c)
+                                                          for c in CUSTOM_CALLS])(args)
+            data = exported.serialize()
+        except Exception as exc:  # a program jax.export cannot serialize still runs, traced
+            return fn.lower(args).compile(), f"traced (not exported: {type(exc).__name__}: {exc})"[:300]
+        how = "exported" if self.save(path, data) else f"traced (not saved in {self.folder})"
         return jax.jit(exported.call).lower(args).compile(), how
 
     @staticmethod
@@ -170,15 +215,19 @@ class ProgramCache:
             return None
 
     @staticmethod
-    def save(path: Path, data: bytes) -> None:
-        """Write `data` whole or not at all (a temporary file renamed); a read-only folder keeps nothing."""
+    def save(path: Path, data: bytes) -> bool:
+        """Write `data` whole or not at all (a temporary file renamed, readable by all as JAX's cache
+        entries are); False where the folder cannot be written."""
         tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
+            return True
         except OSError:
             if tmp is not None and os.path.exists(tmp):
                 os.remove(tmp)
+            return False
