@@ -15,22 +15,24 @@ timed() {  # label, command...: whole-command wall time and the command's last l
   wall=$( { time "$@" > "/tmp/run/$label.log" 2>&1 ; } 2>&1 )
   echo "== $label: whole command $wall s"; tail -n 4 "/tmp/run/$label.log"
 }
-# issue 5/7: where a robustness map's time goes (each disturbance group alone), then the map's whole command
-python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail -n 9
+# issue 5/7's target first: the Sigma1 128 x 128 robustness map's whole command, cold then cached
 timed map_pfl1_128 python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
   --no-progress --out pfl1_robustness.npz
 timed map_pfl1_128_again python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --score robustness \
   --no-progress --out pfl1_robustness_again.npz
-# issue 3/7: the import time of the sweep command, the large preset on both engines (cold, cached, profiled)
-python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
+cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null
+# issue 3/7: the large preset on both engines, cold and cached
 timed analytic_cold python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --out a.npz
 timed analytic_warm python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --force --out a.npz
-python3 -m cProfile -o /tmp/run/analytic.prof -m spong_mj.sweep --preset large --engine analytic --no-progress \
-  --force --out a.npz > /dev/null 2>&1
-python3 -c "import pstats; pstats.Stats('/tmp/run/analytic.prof').sort_stats('cumulative').print_stats(28)" | tail -n 36
 timed mjx_cold env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --out m.npz
 timed mjx_warm env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx python3 -m spong_mj.sweep --preset large --no-progress --force \
   --out m.npz
+# then what explains the figures: each disturbance group of the score map alone, a profile of the analytic map
+python3 $ROOT/bench/score_groups.py --json "$OUT/score_groups.json" 2>&1 | tail -n 9
+python3 -m cProfile -o /tmp/run/analytic.prof -m spong_mj.sweep --preset large --engine analytic --no-progress \
+  --force --out a.npz > /dev/null 2>&1
+python3 -c "import pstats; pstats.Stats('/tmp/run/analytic.prof').sort_stats('cumulative').print_stats(28)" | tail -n 36
+python3 -X importtime -c "import spong_mj.cli.sweep" 2> /tmp/run/imp.txt; sort -t'|' -k2 -n /tmp/run/imp.txt | tail -4
 # experiment: the MJX map's step loop as one CUDA graph (XLA's command buffers for while loops), to see
 # whether its 0.7 ms per step of the batch is kernel launches; same map expected
 timed mjx_cmdbuf env SPONG_MJ_COMPILE_CACHE=/tmp/cc-mjx XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL \
@@ -58,4 +60,3 @@ if len(rows) == 2:  # the cached run (programs loaded, not traced) gives the sam
     print("cached map identical:", all(np.array_equal(a[k].values, b[k].values, equal_nan=True) for k in a.data_vars))
 json.dump(rows, open(f"{out}/gpu_scores.json", "w"), indent=1)
 PY
-cp /tmp/run/pfl1_robustness.npz /tmp/run/pfl1_robustness.png "$OUT"/ 2>/dev/null
