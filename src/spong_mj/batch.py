@@ -161,8 +161,9 @@ class BatchRunner:
             base = cast_floats(base, self.dtype)
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
         # what the program depends on besides the code and the inputs' shapes (`spong_mj.programs`)
-        self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config, cells=cells, duration=duration, dt=dt, x0=x0_fixed,
-                             engine=engine, dtype=str(np.dtype(self.dtype)), rule=rule, noise_sigma=float(noise_sigma),
+        self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config,
+                             cells=cells, duration=duration, dt=dt, x0=x0_fixed, engine=engine,
+                             dtype=str(np.dtype(self.dtype)), rule=rule, noise_sigma=float(noise_sigma),
                              delay=int(delay), unroll=unroll, controller_params=controller_params, kernel=self.kernel,
                              disturbances=disturbances, disturbance=disturbance, costs=costs)
         folder = default_folder() if programs is True else Path(programs) if programs else None
