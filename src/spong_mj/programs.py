@@ -18,9 +18,7 @@ import dataclasses
 import functools
 import hashlib
 import math
-import os
 import platform
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -166,7 +164,8 @@ class ProgramCache:
     """Exported programs in `folder`: `compile(fn, args, what)` compiles jitted `fn` for `args`
     (ShapeDtypeStructs), loading the program saved under the key of (`what`, args, devices,
     environment) or exporting it there first. Returns (compiled, how): how is 'loaded', 'exported',
-    'traced' (no key: `what` holds something unkeyable) or 'traced (...)' when exporting failed."""
+    'traced' (no key: `what` holds something unkeyable), or 'traced (...)' with the reason where the
+    program could not be exported or saved."""
 
     folder: Path
 
@@ -216,18 +215,13 @@ class ProgramCache:
 
     @staticmethod
     def save(path: Path, data: bytes) -> bool:
-        """Write `data` whole or not at all (a temporary file renamed, readable by all as JAX's cache
-        entries are); False where the folder cannot be written."""
-        tmp = None
+        """Write `data` whole or not at all (`spong_mj.results.atomic_path`); False where the folder
+        cannot be written."""
+        from spong_mj.results import atomic_path
+
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
+            with atomic_path(path) as tmp:
+                tmp.write_bytes(data)
             return True
         except OSError:
-            if tmp is not None and os.path.exists(tmp):
-                os.remove(tmp)
             return False
