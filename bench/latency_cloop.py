@@ -2,6 +2,7 @@
 
     python bench/latency_cloop.py                 # best of 5 per feedback
     python bench/latency_cloop.py --repeat 9 --duration 20
+    python bench/latency_cloop.py --drake-python /path/to/python-with-drake   # Drake's rollout interleaved
 
 Times `spong_mj.cloop.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
 runs it, tracing of its programs included) from the near-hanging start, for continuous
@@ -11,14 +12,21 @@ CPUs) and the load average before and after: on a shared machine the best figure
 are the least disturbed by other work.  As in `simulate`, the controller (its LQR
 design) is compiled just before each rollout: OpenBLAS's idle threads then spin for
 ~0.1 s, counted in the CPU time (and, on two CPUs, felt in the wall time).
+With --drake-python, each repeat also runs Drake's rollout of the same closed loop
+(bench/drake_rollout.py, its own process; its figure is the wall time of
+simulator.AdvanceTo), one after the other with ours, so that both meet the same load;
+the ratios of the best and of the median wall times are printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import json
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -46,6 +54,13 @@ def rollout_seconds(model, feedback: str, duration: float, dt: float) -> tuple[f
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
+def drake_seconds(python: str, duration: float) -> float:
+    """Wall time of Drake's rollout (bench/drake_rollout.py, run by the interpreter python)."""
+    proc = subprocess.run([python, str(Path(__file__).with_name("drake_rollout.py")), "--duration", str(duration)],
+                          capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])["wall_s"]
+
+
 def cpu_name() -> str:
     try:
         with open("/proc/cpuinfo") as f:
@@ -63,6 +78,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--dt", type=float, default=1e-3)
+    parser.add_argument("--drake-python", help="an interpreter that can import pydrake: Drake's rollout interleaved")
     args = parser.parse_args()
     model = load_model()
     machine = f"{cpu_name()}, {os.cpu_count()} logical CPUs"
@@ -70,10 +86,23 @@ def main() -> int:
           f" mujoco {mujoco.__version__}")
     print(f"one {args.duration:g} s Sigma1 rollout (kp 40, kd 8) at dt = {args.dt:g} s,"
           f" best and median of {args.repeat}:")
-    for feedback in ("continuous", "zoh"):
-        wall, cpu = zip(*(rollout_seconds(model, feedback, args.duration, args.dt) for _ in range(args.repeat)))
-        print(f"  {feedback:10s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
-              f"  CPU: best {min(cpu):.3f} s  [{machine}]")
+    runs = {"continuous": [], "zoh": [], "drake": []}
+    for _ in range(args.repeat):
+        for feedback in ("continuous", "zoh"):
+            runs[feedback].append(rollout_seconds(model, feedback, args.duration, args.dt))
+        if args.drake_python:
+            runs["drake"].append((drake_seconds(args.drake_python, args.duration), math.nan))
+    for name, got in runs.items():
+        if got:
+            wall, cpu = zip(*got)
+            print(f"  {name:10s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
+                  f"  CPU: best {min(cpu):.3f} s  [{machine}]")
+    if runs["drake"]:
+        drake = [w for w, _ in runs["drake"]]
+        for feedback in ("continuous", "zoh"):
+            ours = [w for w, _ in runs[feedback]]
+            print(f"  Drake / {feedback}: best {min(drake) / min(ours):.2f}x,"
+                  f" median {statistics.median(drake) / statistics.median(ours):.2f}x")
     print(f"load average after: {load_average()}")
     return 0
 

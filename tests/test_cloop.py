@@ -8,11 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from spong_mj import analytic, controllers, metrics
+from spong_mj import analytic, cloop, controllers, metrics
 from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
-from spong_mj.model import BoundData, default_model_path, has_passive_forces, load_model, mass_and_bias, set_state
+from spong_mj.model import (BoundData, accelerations_from_terms, default_model_path, has_passive_forces, load_model,
+                            mass_and_bias, mujoco_accelerations, set_state)
 from spong_mj.rollout import simulate, steps_for
 from spong_mj.scalar import TRACE, external, scalar_program
 from spong_mj.xp import VEC, Vec, as_vec, namespace
@@ -114,8 +115,69 @@ def test_mujoco_c_loop_equals_the_numpy_reference_loop(model, law, feedback, dur
     traj = simulate(model, config, X0, duration)
     n = steps_for(duration, 1e-3) + 1
     assert traj.x.shape == (n, 4) and traj.mode.dtype == np.int32
-    assert traj.meta["path"] == "MuJoCo C, traced scalar program per step"
+    how = "mj_step" if feedback == "zoh" else "qacc solved from MuJoCo's M and bias as MuJoCo solves it"
+    assert traj.meta["path"] == f"MuJoCo C, traced scalar program per step, {how}"
     assert_same_run(traj, reference_loop(model, config, duration))
+
+
+def odd_motor(spec):
+    """Gear 3 and gain 0.7: tau / (gear x gain) x gain x gear is not tau in floats."""
+    spec.actuators[0].gear = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    spec.actuators[0].gainprm[0] = 0.7
+
+
+@pytest.mark.parametrize("edit", [None, springs_and_dampers, odd_motor], ids=["default", "damped", "odd motor"])
+def test_mujoco_accelerations_are_mujocos_qacc_bit_for_bit(rng, edit):
+    """At random states and torques, (M, h + phi) read by BoundData, solved in MuJoCo's order."""
+    mj = variant(edit or (lambda spec: None))
+    data = mujoco.MjData(mj)
+    bound = BoundData(mj, data)
+    gear, gain = float(mj.actuator_gear[0, 0]), float(mj.actuator_gainprm[0, 0])
+    assert accelerations_from_terms(mj)
+    for x, tau in zip(rng.uniform(-20, 20, (3000, 4)) * rng.choice([1e-3, 1.0, 10.0], (3000, 4)),
+                      rng.uniform(-100, 100, 3000)):
+        M, b = bound.split(bound.forward(*x.tolist()))
+        ctrl = float(tau) / (gear * gain)
+        want = bound.accelerate(ctrl)
+        assert mujoco_accelerations(M, b, gear * (gain * ctrl)).tolist() == want
+
+
+@pytest.mark.parametrize("feedback", ["continuous", "zoh"])
+def test_accelerations_solved_from_the_terms_give_the_loop_of_mujocos_acceleration_stages(model, monkeypatch,
+                                                                                          feedback):
+    """The same run, bit for bit, with the acceleration stages called (accelerations_from_terms off)."""
+    config = ControllerConfig.for_law("pfl1", feedback=feedback)
+    fast = simulate(model, config, X0, 5.0)
+    monkeypatch.setattr(cloop, "accelerations_from_terms", lambda mj: False)
+    staged = simulate(model, config, X0, 5.0)
+    if feedback == "continuous":
+        assert staged.meta["path"].endswith("qacc by MuJoCo's acceleration stages")
+    for name in ("x", "tau", "mode", "energy"):
+        assert getattr(fast, name).tobytes() == getattr(staged, name).tobytes(), name
+    for got, want in zip(fast.verdict, staged.verdict):
+        assert np.asarray(got).tobytes() == np.asarray(want).tobytes()
+
+
+NOT_FROM_TERMS = {
+    "control range": lambda spec: setattr(spec.actuators[0], "ctrlrange", [-5.0, 5.0]),
+    "force range": lambda spec: setattr(spec.actuators[0], "forcerange", [-5.0, 5.0]),
+    "joint force range": lambda spec: setattr(spec.joints[1], "actfrcrange", [-5.0, 5.0]),
+    "actuation off": lambda spec: setattr(spec.option, "disableflags",
+                                          spec.option.disableflags | mujoco.mjtDisableBit.mjDSBL_ACTUATION),
+    "joint limit": lambda spec: setattr(spec.joints[1], "range", [-3.0, 3.0]),
+    "frictionloss": lambda spec: setattr(spec.joints[0], "frictionloss", 0.1),
+}
+
+
+@pytest.mark.parametrize("edit", NOT_FROM_TERMS)
+def test_accelerations_are_not_solved_from_the_terms_where_mujoco_clamps_constrains_or_ignores(model, edit):
+    assert accelerations_from_terms(model.mj)
+    assert not accelerations_from_terms(variant(NOT_FROM_TERMS[edit]))
+    mujoco.set_mjcb_control(lambda m, d: None)
+    try:
+        assert not accelerations_from_terms(model.mj)
+    finally:
+        mujoco.set_mjcb_control(None)
 
 
 @pytest.mark.parametrize("feedback", ["continuous", "zoh"])

@@ -16,7 +16,7 @@ from spong_mj.controllers import Gains, Loop, Nominal
 from spong_mj.disturb import Disturbances
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, Verdict
-from spong_mj.model import AcrobotModel, BoundData
+from spong_mj.model import AcrobotModel, BoundData, accelerations_from_terms, mujoco_accelerations
 from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
 from spong_mj.scalar import TRACE, external, scalar_program
 from spong_mj.xp import Vec
@@ -31,12 +31,13 @@ def simulate_mujoco(
     Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
     the metrics traced once for each supervisor mode a step can run in (the other mode's
     branch of the torque dropped), with this rollout's gains and nominal model folded
-    in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the
-    forward stages, M and the bias read from mjData, mj_step) run as external
-    functions, in order.  Continuous feedback runs MuJoCo's forward stages at the RK4
-    stages of STAGE_OFFSET / STAGE_WEIGHT; zoh runs mj_step.  controller_model: the
-    controller's model where it is not the plant's: the torque then takes M and the bias
-    from an MjData of that model, at the same (sensed) states.
+    in, and evaluated on Python floats; its MuJoCo calls (`BoundData`: the forward
+    stages, M and the bias read from mjData, mj_step) run as external functions, in
+    order.  Continuous feedback runs MuJoCo's position and velocity stages at the RK4
+    stages of STAGE_OFFSET / STAGE_WEIGHT and takes qacc as `loop_path` says; zoh runs
+    mj_step.  controller_model: the controller's model where it is not the plant's: the
+    torque then takes M and the bias from an MjData of that model, at the same (sensed)
+    states.
     """
     mj = model.mj
     bound = BoundData(mj, mujoco.MjData(mj))
@@ -56,54 +57,63 @@ def simulate_mujoco(
         controller_bound = BoundData(controller_model.mj, mujoco.MjData(controller_model.mj))
         controller_forward = external(controller_bound.forward, controller_bound.read())
 
-    def controller_terms(x, move_plant: bool = False):
-        """M and the bias of the controller's model at x (the plant's without a controller_model);
-        move_plant: the plant's data moved to x as well (the next stage or step starts there)."""
-        if controller_model is None:
-            return terms(x)
-        if move_plant:
-            terms(x)
-        return terms(x, controller_forward, controller_bound)
+    def controller_terms(x):
+        """M and the bias of the controller's model at x (the plant's without a controller_model)."""
+        return terms(x) if controller_model is None else terms(x, controller_forward, controller_bound)
 
-    def accelerations(tau):
-        """qacc by MuJoCo's acceleration stages at the state in data, under elbow torque tau."""
-        return accelerate(tau / gear)
+    def stage_terms(x):
+        """The plant's (M, h + phi) at x, its data moved there (the next stage or step starts
+        there), and the controller's (the same without a controller_model)."""
+        plant = terms(x)
+        return plant, plant if controller_model is None else controller_terms(x)
+
+    from_terms = law.feedback == "continuous" and accelerations_from_terms(mj)
+    motor_gear, motor_gain = float(mj.actuator_gear[0, 0]), float(mj.actuator_gainprm[0, 0])
+
+    def derivative(x, tau, plant):
+        """x' at x under elbow torque tau: MuJoCo's qacc, from the plant's (M, h + phi) at x where
+        `from_terms` (`mujoco_accelerations`, the elbow's force rounded as MuJoCo rounds it), else by
+        MuJoCo's acceleration stages at x, which data holds."""
+        if from_terms:
+            qdd = mujoco_accelerations(*plant, motor_gear * (motor_gain * (tau / gear)))
+        else:
+            qdd = accelerate(tau / gear)
+        return TRACE.concatenate([x[..., 2:], qdd], -1)
 
     def sample(x, mode, k, tally):
-        """Sample k at x: the mode, the torque applied from it, the energy, the new tally."""
-        M, b = controller_terms(x, move_plant=True)
+        """Sample k at x: the mode, the torque applied from it, the energy, the new tally, and
+        the plant's (M, h + phi) at x."""
+        plant, (M, b) = stage_terms(x)
         mode = controllers.next_mode(mode, x, law, gains, nominal)
         tau = controllers.torque(M, b, x, mode, law, gains, nominal)
         energy = analytic.total_energy(c, x)
-        return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule)
+        return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule), plant
 
-    def derivative(x, tau):
-        """x' at x (its stages run in data) under elbow torque tau."""
-        return TRACE.concatenate([x[..., 2:], accelerations(tau)], -1)
-
-    def continuous_step(x, mode, tau):
-        """One RK4 step from x, the torque re-evaluated at each stage; tau: that at x."""
-        k = derivative(x, tau)
+    def continuous_step(x, mode, tau, plant):
+        """One RK4 step from x, the torque re-evaluated at each stage; tau and plant: the
+        torque and the plant's (M, h + phi) at x."""
+        k = derivative(x, tau, plant)
         total = STAGE_WEIGHT[0] * k
         for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
             xs = x + offset * dt * k
-            M, b = controller_terms(xs, move_plant=True)
-            k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal))
+            plant, (M, b) = stage_terms(xs)
+            k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal), plant)
             total = total + weight * k
         return x + (dt / 6.0) * total
 
-    def zoh_step(x, mode, tau):
+    def zoh_step(x, mode, tau, plant):
         """One mj_step (MuJoCo's RK4) from x, whose stages data holds, with tau held."""
         state = step_mujoco(tau / gear)
         return mujoco_to_paper(state[..., :2], state[..., 2:])
 
     step = continuous_step if law.feedback == "continuous" else zoh_step
-    def step_and_sample(x, mode, tau, k, tally):
-        """One step from sample k - 1 (x, and the mode and torque applied from it), then sample k:
-        its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau and the tally."""
-        x = step(x, mode, tau)
-        mode, tau, energy, tally = sample(x, mode, k, tally)
-        return (*x, tau, mode, energy), x, mode, tau, tally
+    def step_and_sample(x, mode, tau, k, tally, plant):
+        """One step from sample k - 1 (x, the mode and torque applied from it, the plant's terms
+        there), then sample k: its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau,
+        the tally and the plant's terms."""
+        x = step(x, mode, tau, plant)
+        mode, tau, energy, tally, plant = sample(x, mode, k, tally)
+        return (*x, tau, mode, energy), x, mode, tau, tally, plant
 
     dist = disturbances if disturbances is not None and disturbances.active else None
     if dist is not None:
@@ -157,20 +167,21 @@ def simulate_mujoco(
         first_sample = scalar_program(lambda x, tally: sample(x, mode, 0, tally), x, tally)
     else:
         first = scalar_program(lambda x, tally, z: sample(x, mode, 0, tally, x, 0.0, z), x, tally, [0.0] * 5)
-        first_sample = lambda x, tally: first(x, tally, drive[0][2:])  # noqa: E731
+        first_sample = lambda x, tally: (*first(x, tally, drive[0][2:]), None)  # noqa: E731
 
     def advance_in(mode):
         """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
         if dist is not None:
             return scalar_program(lambda x, tau, k, tally, ext, y_old, z: step_and_sample(
                 x, mode, tau, k, tally, ext, y_old, z), x, 0.0, 1, tally, [0.0] * 2, x, [0.0] * 5)
-        return scalar_program(lambda x, tau, k, tally: step_and_sample(x, mode, tau, k, tally), x, 0.0, 1, tally)
+        return scalar_program(lambda x, tau, k, tally, plant: step_and_sample(x, mode, tau, k, tally, plant),
+                              x, 0.0, 1, tally, ([[0.0] * 2] * 2, [0.0] * 2))
 
     advance = {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
     saved = (mj.opt.timestep, mj.opt.integrator)
     mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     try:
-        mode, tau, energy, tally = first_sample(x, tally)
+        mode, tau, energy, tally, plant = first_sample(x, tally)
         samples = [*x, tau, mode, energy]  # flat numbers: nothing for the garbage collector to trace
         states = [x]
         delay = 0 if dist is None else spec.max_delay
@@ -178,7 +189,7 @@ def simulate_mujoco(
             if tally[DIVERGED]:
                 break
             if dist is None:
-                sample, x, mode, tau, tally = advance[mode](x, tau, k, tally)
+                sample, x, mode, tau, tally, plant = advance[mode](x, tau, k, tally, plant)
             else:
                 y_old = states[max(k - delay, 0)] if delay else x
                 sample, x, mode, tau, tally = advance[mode](x, tau, k, tally, drive[k - 1][:2], y_old, drive[k][2:])
@@ -192,6 +203,23 @@ def simulate_mujoco(
 
 
 DIVERGED = metrics.Tally._fields.index("diverged")
+
+
+def loop_path(model: AcrobotModel, feedback: str, disturbances: Disturbances | None = None) -> str:
+    """Which MuJoCo C path `simulate_mujoco` runs, in words: zoh steps with mj_step; continuous
+    feedback takes M and the bias from MuJoCo at every RK4 stage and its qacc either from
+    MuJoCo's acceleration stages or, where `accelerations_from_terms` holds, solved from M and
+    the bias as MuJoCo solves it (the same numbers, one MuJoCo call fewer per stage);
+    disturbed dynamics add their forces to M and the bias."""
+    if disturbances is not None and disturbances.active:
+        how = "qacc of the disturbed dynamics from MuJoCo's M and bias"
+    elif feedback == "zoh":
+        how = "mj_step"
+    elif accelerations_from_terms(model.mj):
+        how = "qacc solved from MuJoCo's M and bias as MuJoCo solves it"
+    else:
+        how = "qacc by MuJoCo's acceleration stages"
+    return f"MuJoCo C, traced scalar program per step, {how}"
 
 
 def disturbance_drive(spec, dv, n_steps: int, dt: float) -> list[list[float]]:

@@ -26,6 +26,7 @@ from spong_mj.coords import paper_to_mujoco
 from spong_mj.errors import InputError
 from spong_mj.params import AcrobotParams
 from spong_mj.scalar import scalar_program
+from spong_mj.xp import namespace
 
 JOINTS = ("shoulder", "elbow")
 BODIES = ("link1", "link2")
@@ -347,6 +348,21 @@ class BoundData:
         return self.split(self.read())
 
 
+def mujoco_accelerations(M, bias, joint_torque):
+    """qacc = M^-1 ((0, joint_torque) - (h + phi)) as MuJoCo's acceleration stage computes it, in
+    its order of operations (mj_factorM: L = M10 / M11 as M10 (1 / M11), D0 = M00 - L M10; then
+    mj_solveM with the reciprocals of D), so that on (M, h + phi) read by `BoundData` it gives
+    MuJoCo's qacc bit for bit.  joint_torque: the elbow's qfrc_actuator (gear x (gain x ctrl));
+    numbers, or a scalar program's traced numbers."""
+    (m00, m10), (_, m11) = M
+    b0, b1 = bias
+    inverse_d1 = 1.0 / m11
+    lower = m10 * inverse_d1
+    rhs1 = joint_torque - b1
+    qdd0 = (-b0 - lower * rhs1) * (1.0 / (m00 - lower * m10))
+    return namespace(qdd0).stack([qdd0, rhs1 * inverse_d1 - lower * qdd0], -1)
+
+
 def mass_and_bias(mj: mujoco.MjModel, data: mujoco.MjData) -> tuple[list, list]:
     """`BoundData.mass_and_bias` of an MjData whose position/velocity stages have run."""
     return BoundData(mj, data).mass_and_bias()
@@ -362,6 +378,28 @@ def terms_at(model: AcrobotModel, data: mujoco.MjData, x) -> tuple[np.ndarray, n
     set_state(model.mj, data, x)
     M, b = mass_and_bias(model.mj, data)
     return np.asarray(M), np.asarray(b)
+
+
+def accelerations_from_terms(mj: mujoco.MjModel) -> bool:
+    """Whether MuJoCo's acceleration stages give qacc = M^-1 ((0, tau) - (h + phi)) for mj, M and
+    h + phi as `BoundData` reads them (eqs. 1-2): no constraint can arise (`check_structure`'s
+    rule, checked again for a model edited since), the motor's torque is gear x gain x ctrl,
+    neither clamped nor disabled, no control callback is set and nothing can fall asleep.
+    Where it holds, the C loop solves that 2 x 2 system itself at each RK4 stage instead of
+    calling MuJoCo's acceleration stages (`spong_mj.cloop`)."""
+    disabled, flags = mj.opt.disableflags, mujoco.mjtDisableBit
+    contacts_off = disabled & flags.mjDSBL_CONTACT or not np.any((mj.geom_contype | mj.geom_conaffinity) != 0)
+    no_constraints = disabled & flags.mjDSBL_CONSTRAINT or (
+        contacts_off and not (mj.neq or mj.ntendon or mj.nflex or np.any(mj.jnt_limited)
+                              or np.any(mj.dof_frictionloss)))
+    plain_motor = (
+        mj.nu == 1 and mj.actuator_gaintype[0] == mujoco.mjtGain.mjGAIN_FIXED
+        and mj.actuator_biastype[0] == mujoco.mjtBias.mjBIAS_NONE
+        and mj.actuator_dyntype[0] == mujoco.mjtDyn.mjDYN_NONE
+        and not (mj.actuator_ctrllimited[0] or mj.actuator_forcelimited[0] or np.any(mj.jnt_actfrclimited))
+        and not disabled & flags.mjDSBL_ACTUATION and not mj.opt.disableactuator >> mj.actuator_group[0] & 1)
+    return bool(no_constraints and plain_motor and mujoco.get_mjcb_control() is None
+                and not mj.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
 
 
 def has_passive_forces(mj: mujoco.MjModel) -> bool:

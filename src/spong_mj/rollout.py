@@ -386,11 +386,11 @@ def simulate(
         disturbances.spec(dt).check_feedback(config.feedback)
         meta["disturbances"] = dataclasses.asdict(disturbances)
     if engine == "mujoco":
-        from spong_mj.cloop import simulate_mujoco
+        from spong_mj.cloop import loop_path, simulate_mujoco
 
         x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule,
                                                         disturbances, controller_model if own_model else None)
-        meta["dtype"], meta["path"] = "float64", "MuJoCo C, traced scalar program per step"
+        meta["dtype"], meta["path"] = "float64", loop_path(model, config.feedback, disturbances)
     else:
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)
