@@ -104,6 +104,26 @@ def test_cards_agree_on_analytic_mjx_and_mujoco_c(model):
     assert successes == ok and len(set(ok.values())) == 2  # both verdicts occur among the three
 
 
+def test_groups_compiled_at_once_in_threads_score_as_one_after_another():
+    """Three groups (the nominal run, torque response, delay) compiled on three threads; under a JAX
+    context of the caller's thread, which the threads do not see, they leave the compiles to it."""
+    import jax
+
+    options = dict(criteria=("torque_response", "delay"), profile="leaderboard")
+    gains = {"k1": [1.0, 2.0]}
+    serial = scoring.evaluate("energy", gains, compile_threads=1, **options)
+    scorer = scoring.Scorer("energy", ("k1",), compile_threads=3, **options)
+    with jax.default_matmul_precision("highest"), scorer.compiling(2) as compiled:
+        for wait in compiled:
+            wait()
+    assert len(scorer.runners) == 3 and not any(runner.program for runner, _ in scorer.runners)
+    threaded = scorer(gains)
+    assert [runner.program for runner, _ in scorer.runners] == ["traced"] * 3
+    assert np.asarray(threaded["robustness"]).tobytes() == np.asarray(serial["robustness"]).tobytes()
+    for name, criterion in serial["criteria"].items():
+        assert np.array_equal(threaded["criteria"][name]["level_success"], criterion["level_success"])
+
+
 def scoring_cell_success(scores, i):
     p = scores["plan"]
     ci, li = p.criterion[i], p.level[i]

@@ -15,6 +15,8 @@ Every run of a card is one cell of one batch (`spong_mj.batch`): 1 + 210 + 210 +
 
 from __future__ import annotations
 
+import contextlib
+
 import dataclasses
 import time
 from typing import Any, Callable, Mapping, Sequence
@@ -169,12 +171,13 @@ class Scorer:
     """The leaderboard scores of settings of one law: `scorer(gains)` with gains[name] (P,) for the
     gains in `names` (the config's other gains fixed) -> `aggregate`'s dict.  Each group of cells
     with the same disturbances (`Plan.groups`: the delay's history, say, only where the delay is
-    the criterion) is one compiled batch; settings go `per_call` at a time through every group."""
+    the criterion) is one compiled batch; settings go `per_call` at a time through every group.
+    compile_threads: how many groups `compiling` compiles at once (None: one per group on a GPU)."""
 
     def __init__(self, config, names: Sequence[str] = (), *, profile: str = "spong",
                  criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
                  dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int | None = None,
-                 kernel: str = "auto"):
+                 kernel: str = "auto", compile_threads: int | None = None):
         from spong_mj.batch import BatchRunner, CellSpec
         from spong_mj.controllers import ControllerConfig
         from spong_mj.model import AcrobotModel, load_model
@@ -212,6 +215,9 @@ class Scorer:
             chunk_cells = default_chunk(1 << 40, runner.devices[0].platform, len(runner.devices), runner.kernel)
         self.chunk_cells = chunk_cells
         self.per_call = max(1, chunk_cells // self.plan.n_cells)
+        if compile_threads is None:
+            compile_threads = len(self.runners) if self.runners[0][0].devices[0].platform == "gpu" else 1
+        self.compile_threads = compile_threads
 
     def check(self, gains: Mapping[str, np.ndarray]) -> int:
         if set(gains) != set(self.names):
@@ -225,10 +231,13 @@ class Scorer:
                 self.config.replace(**{k: float(gains[k][pick(gains[k])])})
         return n
 
+    def settings_per_batch(self, idx: np.ndarray, n_settings: int) -> int:
+        return max(1, min(n_settings, self.chunk_cells // len(idx)))
+
     def batches(self, idx: np.ndarray, gains: Mapping[str, np.ndarray], n_settings: int):
         """The batches of the group of plan cells idx: (first setting, settings in it, inputs), each at most
         chunk_cells runs (whole settings x idx), the last padded with the last setting."""
-        per_call = max(1, min(n_settings, self.chunk_cells // len(idx)))
+        per_call = self.settings_per_batch(idx, n_settings)
         for lo in range(0, n_settings, per_call):
             picks = np.minimum(np.arange(lo, lo + per_call), n_settings - 1)
             batch = {k: np.tile(v[idx], per_call) for k, v in self.plan.inputs.items()}
@@ -244,8 +253,9 @@ class Scorer:
         p = self.plan
         results: dict[str, np.ndarray] = {}
         done = 0
-        with jax.enable_x64(self.dtype == "float64"):
-            for runner, idx in self.runners:
+        with jax.enable_x64(self.dtype == "float64"), self.compiling(n_settings) as compiled:
+            for (runner, idx), wait in zip(self.runners, compiled):
+                wait()
                 for lo, n, batch in self.batches(idx, gains, n_settings):
                     for k, v in runner(batch).items():
                         if k not in results:
@@ -255,6 +265,35 @@ class Scorer:
                     if progress:
                         progress(done // p.n_cells, n_settings)
         return aggregate(p, results)
+
+    @contextlib.contextmanager
+    def compiling(self, n_settings: int):
+        """Compile every group's batch for n_settings settings in the background, on `compile_threads`
+        threads (by default one per group on a GPU: XLA's compiles, outside the GIL, overlap one another,
+        the tracing of other groups and the groups already running; none on a CPU, where that measured
+        no faster); yields, per group, a wait() that returns once its batch is compiled.  A thread whose
+        JAX settings differ from the caller's (a context of the caller's thread) leaves its group to be
+        compiled when it runs, in the caller's thread."""
+        if self.compile_threads <= 1:
+            yield [lambda: None] * len(self.runners)
+            return
+        import jax
+        from concurrent.futures import ThreadPoolExecutor
+        from spong_mj.programs import jax_settings
+
+        caller = jax_settings()
+
+        def compile_group(runner, size):
+            with jax.enable_x64(self.dtype == "float64"):
+                if jax_settings() == caller:
+                    runner.compile(size)
+
+        pool = ThreadPoolExecutor(self.compile_threads)
+        try:
+            yield [pool.submit(compile_group, runner, self.settings_per_batch(idx, n_settings) * len(idx)).result
+                   for runner, idx in self.runners]
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def evaluate(config, gains: Mapping[str, Sequence[float]] | None = None, *, progress=None, **options) -> dict[str, Any]:
