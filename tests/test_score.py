@@ -122,6 +122,8 @@ def test_groups_compiled_at_once_in_threads_score_as_one_after_another():
     assert np.asarray(threaded["robustness"]).tobytes() == np.asarray(serial["robustness"]).tobytes()
     for name, criterion in serial["criteria"].items():
         assert np.array_equal(threaded["criteria"][name]["level_success"], criterion["level_success"])
+    with pytest.raises(InputError, match="compile_threads must be a whole number >= 1"):
+        scoring.Scorer("energy", ("k1",), compile_threads=0, **options)
 
 
 def scoring_cell_success(scores, i):

@@ -217,6 +217,9 @@ class Scorer:
         self.per_call = max(1, chunk_cells // self.plan.n_cells)
         if compile_threads is None:
             compile_threads = len(self.runners) if self.runners[0][0].devices[0].platform == "gpu" else 1
+        elif isinstance(compile_threads, bool) or not isinstance(compile_threads, int) or compile_threads < 1:
+            raise InputError(f"compile_threads must be a whole number >= 1 (or None: one per group on a GPU),"
+                             f" got {compile_threads!r}")
         self.compile_threads = compile_threads
 
     def check(self, gains: Mapping[str, np.ndarray]) -> int:
