@@ -23,10 +23,9 @@ MAP="python3 -m spong_mj.sweep --controller pfl1 --kp 4:48:128 --kd 1:15:128 --s
 timed map_base base /tmp/cc-base $MAP --out map_base.npz
 timed map_new new /tmp/cc-new $MAP --out map_new.npz
 timed map_new_again new /tmp/cc-new $MAP --out map_new_again.npz
-timed map_base_again base /tmp/cc-base $MAP --out map_base_again.npz
 PYTHONPATH=/tmp/site:$ROOT/src python3 - <<'PY'
 import numpy as np, spong_mj as sm
-maps = {n: sm.open_map(f"/tmp/run/{n}.npz") for n in ("map_base", "map_new", "map_new_again", "map_base_again")}
+maps = {n: sm.open_map(f"/tmp/run/{n}.npz") for n in ("map_base", "map_new", "map_new_again")}
 ref = maps["map_base"]
 for n, ds in maps.items():
     t = ds.attrs["timing"]
