@@ -40,12 +40,13 @@ def flat_scores(scores: dict) -> dict[str, np.ndarray]:
 def score_map(config, *, score: str = "robustness", profile: str = "spong", criteria: Sequence[str] | None = None,
               seed: int = 0, torque_limit: float | None = None, checkpoint: str | Path | None = None,
               progress: Callable[[int, int], None] | None = None, log: Callable[[str], None] = print,
-              chunk_cells: int | None = None):
+              chunk_cells: int | None = None, compile_threads: int = 1):
     """The map (xarray.Dataset over the config's gain axes) of the leaderboard scores of every gain cell
     of a SweepConfig: data variables performance, robustness, swung_up, the five costs and
     share_<criterion>; attrs: the settings, the score asked for (`score`, what the heatmap shows).
     The config's engine, kernel, dtype, model and controller settings apply; the leaderboard fixes
-    the rest (dt, duration, start, feedback zoh, torque limit: the profile's unless torque_limit)."""
+    the rest (dt, duration, start, feedback zoh, torque limit: the profile's unless torque_limit).
+    compile_threads: `Scorer`'s."""
     from spong_mj.checkpoint import ChunkStore
     from spong_mj.model import load_model
     from spong_mj.results import map_dataset
@@ -65,7 +66,7 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     base = config.controller_config({k: float(v[0]) for k, v in axes.items()})
     scorer = Scorer(base, tuple(mapped), profile=profile, criteria=criteria, engine=config.engine,
                     model=model, seed=seed, dtype=config.dtype, torque_limit=torque_limit,
-                    kernel=config.kernel, chunk_cells=chunk_cells or config.chunk)
+                    kernel=config.kernel, chunk_cells=chunk_cells or config.chunk, compile_threads=compile_threads)
     shape = tuple(len(axes[k]) for k in mapped)
     grid = np.meshgrid(*[axes[k] for k in mapped], indexing="ij")
     gains = {k: g.ravel() for k, g in zip(mapped, grid)}

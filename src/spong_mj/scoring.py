@@ -172,12 +172,12 @@ class Scorer:
     gains in `names` (the config's other gains fixed) -> `aggregate`'s dict.  Each group of cells
     with the same disturbances (`Plan.groups`: the delay's history, say, only where the delay is
     the criterion) is one compiled batch; settings go `per_call` at a time through every group.
-    compile_threads: how many groups `compiling` compiles at once (None: one per group on a GPU)."""
+    compile_threads: how many groups `compiling` compiles at once (1: each as it runs)."""
 
     def __init__(self, config, names: Sequence[str] = (), *, profile: str = "spong",
                  criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
                  dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int | None = None,
-                 kernel: str = "auto", compile_threads: int | None = None):
+                 kernel: str = "auto", compile_threads: int = 1):
         from spong_mj.batch import BatchRunner, CellSpec
         from spong_mj.controllers import ControllerConfig
         from spong_mj.model import AcrobotModel, load_model
@@ -215,11 +215,8 @@ class Scorer:
             chunk_cells = default_chunk(1 << 40, runner.devices[0].platform, len(runner.devices), runner.kernel)
         self.chunk_cells = chunk_cells
         self.per_call = max(1, chunk_cells // self.plan.n_cells)
-        if compile_threads is None:
-            compile_threads = len(self.runners) if self.runners[0][0].devices[0].platform == "gpu" else 1
-        elif isinstance(compile_threads, bool) or not isinstance(compile_threads, int) or compile_threads < 1:
-            raise InputError(f"compile_threads must be a whole number >= 1 (or None: one per group on a GPU),"
-                             f" got {compile_threads!r}")
+        if isinstance(compile_threads, bool) or not isinstance(compile_threads, int) or compile_threads < 1:
+            raise InputError(f"compile_threads must be a whole number >= 1, got {compile_threads!r}")
         self.compile_threads = compile_threads
 
     def check(self, gains: Mapping[str, np.ndarray]) -> int:
@@ -271,12 +268,13 @@ class Scorer:
 
     @contextlib.contextmanager
     def compiling(self, n_settings: int):
-        """Compile every group's batch for n_settings settings in the background, on `compile_threads`
-        threads (by default one per group on a GPU: XLA's compiles, outside the GIL, overlap one another,
-        the tracing of other groups and the groups already running; none on a CPU, where that measured
-        no faster); yields, per group, a wait() that returns once its batch is compiled.  A thread whose
-        JAX settings differ from the caller's (a context of the caller's thread) leaves its group to be
-        compiled when it runs, in the caller's thread."""
+        """With compile_threads > 1, compile every group's batch for n_settings settings in the background
+        on that many threads, so that XLA's compiles (outside the GIL) overlap one another, the tracing of
+        other groups and the groups already running; yields, per group, a wait() that returns once its
+        batch is compiled.  A thread whose JAX settings differ from the caller's (a context of the
+        caller's thread) leaves its group to be compiled when it runs, in the caller's thread.  The
+        default, 1, compiles each group as it runs: threads measured no faster on the 2-core CPU, and
+        have not been measured on a GPU yet (`bench/gpu_first_run.sh`)."""
         if self.compile_threads <= 1:
             yield [lambda: None] * len(self.runners)
             return
