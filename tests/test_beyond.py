@@ -16,7 +16,7 @@ from spong_mj.controllers import BALANCE, ControllerConfig
 from spong_mj.laws import energy_torque
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.metrics import SuccessRule
-from spong_mj.model import terms_at
+from spong_mj.mjterms import terms_at
 from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import simulate
 from spong_mj.cli.sweep import main as sweep_main

@@ -12,8 +12,9 @@ from spong_mj import analytic, cloop, controllers, metrics
 from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
-from spong_mj.model import (BoundData, accelerations_from_terms, default_model_path, has_passive_forces, load_model,
-                            mass_and_bias, mujoco_accelerations, set_state)
+from spong_mj.model import default_model_path, load_model
+from spong_mj.mjterms import (BoundData, accelerations_from_terms, has_passive_forces, mass_and_bias,
+                              mujoco_accelerations, set_state)
 from spong_mj.rollout import simulate, steps_for
 from spong_mj.scalar import TRACE, external, scalar_program
 from spong_mj.xp import VEC, Vec, as_vec, namespace

@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from spong_mj import analytic, laws
 from spong_mj.controllers import BALANCE, SWING, Capture, ControllerConfig, compile_controller, next_mode, torque
 from spong_mj.laws import lqr_torque, lyapunov_value, pfl1_torque, pfl2_torque, q2_reference
-from spong_mj.model import terms_at
+from spong_mj.mjterms import terms_at
 from spong_mj.errors import InputError
 from spong_mj.rollout import simulate
 

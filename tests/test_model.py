@@ -8,7 +8,8 @@ import pytest
 
 from spong_mj import analytic
 from spong_mj.mjxmodel import import_mjx, mjx_mass_and_bias, mjx_terms, put_mjx
-from spong_mj.model import load_model, terms_at
+from spong_mj.model import load_model
+from spong_mj.mjterms import terms_at
 from spong_mj.errors import InputError
 from spong_mj.params import PAPER_TABLE1
 from spong_mj.validate import random_states, relative_error

@@ -13,7 +13,8 @@ import pytest
 
 from spong_mj.batch import plant_with_params
 from spong_mj.mjxmodel import mjx_terms, physics_only
-from spong_mj.model import load_model, terms_at
+from spong_mj.model import load_model
+from spong_mj.mjterms import terms_at
 from spong_mj.errors import InputError
 from spong_mj.results import map_parts, open_map
 from spong_mj.rollout import make_plant, simulate
@@ -33,7 +34,7 @@ def test_physics_only_model_has_the_same_dynamics(model, rng):
 
     d_full, d_strip = mujoco.MjData(model.mj), mujoco.MjData(stripped)
     for x in rng.uniform(-3, 3, (20, 4)):
-        from spong_mj.model import mass_and_bias, set_state
+        from spong_mj.mjterms import mass_and_bias, set_state
 
         set_state(model.mj, d_full, x)
         set_state(stripped, d_strip, x)

@@ -16,7 +16,8 @@ from spong_mj.controllers import Gains, Loop, Nominal
 from spong_mj.disturb import Disturbances
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import SuccessRule, Verdict
-from spong_mj.model import AcrobotModel, BoundData, accelerations_from_terms, mujoco_accelerations
+from spong_mj.model import AcrobotModel
+from spong_mj.mjterms import BoundData, accelerations_from_terms, mujoco_accelerations
 from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
 from spong_mj.scalar import TRACE, external, scalar_program
 from spong_mj.xp import Vec

@@ -41,7 +41,8 @@ from spong_mj.controllers import (
 from spong_mj.disturb import NO_DISTURBANCE, DisturbanceSpec, DisturbanceValues
 from spong_mj.leaderboard import CostSpec
 from spong_mj.metrics import SuccessRule, Verdict
-from spong_mj.model import AcrobotModel, has_passive_forces
+from spong_mj.model import AcrobotModel
+from spong_mj.mjterms import has_passive_forces
 from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
 from spong_mj.errors import InputError
 from spong_mj.params import AcrobotParams, Lumped

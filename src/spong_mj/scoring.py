@@ -16,7 +16,6 @@ Every run of a card is one cell of one batch (`spong_mj.batch`): 1 + 210 + 210 +
 from __future__ import annotations
 
 import contextlib
-
 import dataclasses
 import time
 from typing import Any, Callable, Mapping, Sequence
@@ -275,7 +274,7 @@ class Scorer:
         caller's thread) leaves its group to be compiled when it runs, in the caller's thread.  The
         default, 1, compiles each group as it runs: threads measured no faster on the 2-core CPU, and
         have not been measured on a GPU yet (`bench/gpu_first_run.sh`)."""
-        if self.compile_threads <= 1:
+        if self.compile_threads == 1:
             yield [lambda: None] * len(self.runners)
             return
         import jax

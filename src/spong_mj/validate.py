@@ -14,7 +14,8 @@ import numpy as np
 from spong_mj import analytic
 from spong_mj.text import table
 from spong_mj.lqr import PAPER_A, PAPER_B, PAPER_K, linearize_analytic, linearize_mujoco, lqr_design
-from spong_mj.model import AcrobotModel, model_name, terms_at
+from spong_mj.model import AcrobotModel, model_name
+from spong_mj.mjterms import terms_at
 from spong_mj.params import PAPER_TABLE1, PARAM_DOCS
 
 PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest

@@ -187,7 +187,7 @@ class Painter:
 
     def frame(self, run: Run, tips: np.ndarray, i: int) -> np.ndarray:
         """The (height, width, 3) uint8 image of sample i."""
-        from spong_mj.model import set_state
+        from spong_mj.mjterms import set_state
 
         set_state(self.model.mj, self.data, run.x[i])
         self.renderer.update_scene(self.data, self.camera)
