@@ -325,7 +325,7 @@ def test_operations_with_a_known_result_need_no_line_and_give_the_programs_numbe
                 xp.where(c, a, a))
 
     program = scalar_program(f, 0.0, 0, False)
-    assert len(program.source.splitlines()) == 5  # def, three parameters, return
+    assert program.operations == 0
     for a in SPECIAL:
         for n in (0, -3):
             for c in (False, True):
@@ -340,7 +340,7 @@ def test_operations_that_change_a_number_keep_their_line():
         return a + 0.0, 0.0 + a, a - -0.0, 1.0 * n, True & n, a > 1e308
 
     program = scalar_program(f, 0.0, 0)
-    assert len(program.source.splitlines()) == 4 + 6
+    assert program.operations == 6
     assert [type(v) for v in program(-0.0, 3)] == [float, float, float, float, int, bool]
     assert program(-0.0, 3)[:2] == (0.0, 0.0) and math.copysign(1, program(-0.0, 3)[0]) == 1
 
@@ -357,6 +357,35 @@ def test_external_calls_run_in_order_with_numbers_and_are_never_shared():
     assert program(1.5) == 3.0 + 5.0 + 3.0 and log == [1.5, 2.5, 1.5]
     with pytest.raises(TypeError, match="traced arguments"):
         twice(1.0)
+
+
+def test_values_used_once_are_written_into_their_use_yet_computed_where_the_lines_were():
+    """A value used once goes into its use, but never past a call nor into a branch: 1 / 0 still
+    raises before the next call and in the branch not taken; a chain of 300 such values compiles."""
+    log = []
+    record = external(lambda a: log.append(a) or [a], [0.0])
+
+    def f(a, b, c, d):
+        xp = namespace(a)
+        inverse = 1.0 / b
+        called = record(a)[..., 0]
+        chain = a
+        for k in range(300):
+            chain = chain * 1.5 + float(k)
+        return inverse + called, xp.where(c, a, 2.0 / d) * 3.0, chain
+
+    program = scalar_program(f, 0.0, 0.0, False, 0.0)
+    assert program.operations == 2 + 3 + 600 and len(program.source.splitlines()) < 4 + 600
+    got = program(0.25, 4.0, True, 1.0)
+    chain = 0.25
+    for k in range(300):
+        chain = chain * 1.5 + float(k)
+    assert got == (0.25 + 0.25, 0.75, chain) and log == [0.25]
+    with pytest.raises(ZeroDivisionError):
+        program(0.5, 0.0, True, 1.0)
+    assert log == [0.25]  # 1 / b raised before the call, as its line did
+    with pytest.raises(ZeroDivisionError):
+        program(0.5, 4.0, True, 0.0)  # 2 / d, though the branch takes a
 
 
 def test_traced_number_refuses_a_python_branch():

@@ -212,16 +212,70 @@ class _Program:
             return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
         return self.new(_kind(example))
 
-    def source(self, params, result) -> str:
-        """The function's text: unpack the parameters, run the lines the result needs and the calls, return it."""
-        needed, lines = set(_NAME.findall(_text(result))), []
+    def source(self, params, result) -> tuple[str, int]:
+        """The function's text: unpack the parameters, run the lines the result needs and the calls,
+        return it; and the number of operations it computes, the calls not counted.
+
+        A value used once, before the next call and not in a conditional expression, is written
+        into its use, parenthesised, instead of a line of its own (`_inlined`)."""
+        returned = _text(result)
+        needed, lines = set(_NAME.findall(returned)), []
         for target, expression, kept in reversed(self.lines):
             if kept or target in needed:
-                lines.append(f"    {target} = {expression}")
+                lines.append((target, expression, kept))
                 needed.update(_NAME.findall(expression))
+        body, returned = _inlined(lines[::-1], returned)
         head = [f"    {_text(p)} = p{i}" for i, p in enumerate(params)]
         signature = ", ".join(f"p{i}" for i in range(len(params)))
-        return "\n".join([f"def program({signature}):", *head, *reversed(lines), f"    return {_text(result)}"])
+        operations = sum(not kept for _, _, kept in lines)
+        return "\n".join([f"def program({signature}):", *head, *body, f"    return {returned}"]), operations
+
+
+_MAX_INLINED_DEPTH = 24  # parentheses nested in one expression, well inside the parser's limit
+
+
+def _inlined(lines, returned: str) -> tuple[list[str], str]:
+    """The program's lines (target, expression, kept), in order, as text, with each value that is
+    used exactly once, in a later line or the return before any call comes between, and not in a
+    conditional expression, written into its use instead of a line of its own.  Python evaluates
+    a nested expression operation by operation, as the lines did, so the numbers are the same bit
+    for bit; the values are computed at the same point relative to the calls, and every one
+    that was computed still is (none moved into a branch)."""
+    uses: dict[str, int] = {}
+    for text in [expression for _, expression, _ in lines] + [returned]:
+        for name in _NAME.findall(text):
+            uses[name] = uses.get(name, 0) + 1
+    pending: dict[str, tuple[str, int]] = {}  # name -> (its expression, parenthesised; nesting depth)
+
+    def substitute(expression: str) -> tuple[str, int]:
+        if " if " in expression:  # its operands get lines of their own, before it
+            for name in _NAME.findall(expression):
+                if name in pending:
+                    body.append(f"    {name} = {pending.pop(name)[0][1:-1]}")
+            return expression, 0
+        depth = 0
+
+        def replace(match):
+            nonlocal depth
+            text, d = pending.pop(match.group(), (match.group(), 0))
+            depth = max(depth, d)
+            return text
+
+        return _NAME.sub(replace, expression), depth
+
+    body: list[str] = []
+    for target, expression, kept in lines:
+        expression, depth = substitute(expression)
+        if kept:
+            body += [f"    {name} = {text[1:-1]}" for name, (text, _) in pending.items()]
+            pending.clear()
+        elif uses.get(target) == 1 and depth < _MAX_INLINED_DEPTH:
+            pending[target] = (f"({expression})", depth + 1)
+            continue
+        body.append(f"    {target} = {expression}")
+    returned, _ = substitute(returned)
+    body += [f"    {name} = {text[1:-1]}" for name, (text, _) in pending.items()]
+    return body, returned
 
 
 def external(fn, result_example):
@@ -282,14 +336,15 @@ def scalar_program(fn, *example):
     Constants that fn closes over are folded into the program, and so are operations
     whose result is known (`_without_line`: call it with numbers of the examples'
     types, float for 0.0); common subexpressions are computed once; `external`
-    functions are called in order.
+    functions are called in order.  Its `source` is the program's text, `operations` the
+    number of operations it computes.
     """
     program = _Program()
     params = [program.traced(e) for e in example]
-    source = program.source(params, fn(*params))
+    source, operations = program.source(params, fn(*params))
     scope = {**_PROGRAM_GLOBALS, **program.functions}
     exec(compile(source, f"<scalar program {getattr(fn, '__qualname__', fn)}>", "exec"), scope)
-    scope["program"].source = source
+    scope["program"].source, scope["program"].operations = source, operations
     return scope["program"]
 
 
