@@ -3,7 +3,7 @@
 # the Sigma1 128 x 128 robustness map as the command runs it, and the same command with the Scorer's
 # five groups compiled on five threads (`compile_threads`, overlapping the compiles with one another and
 # with the groups already running; not the default until measured here), and the large preset's analytic
-# map, with where its whole command goes.
+# map, with where its whole command goes, and its MJX map cold and warm.
 # On the device machine, from the repository root, with .whl/ carried and the older code's src in
 # $BASE (e.g. `git archive 7970eeb src | tar -x -C _base`, untracked):
 #   BASE=_base bash bench/gpu_first_run.sh
@@ -43,6 +43,9 @@ timed analytic_warm new /tmp/cc-a $LARGE
 timed analytic_warm2 new /tmp/cc-a $LARGE
 timed analytic_base_warm base /tmp/cc-a-base $LARGE
 timed analytic_base_warm2 base /tmp/cc-a-base $LARGE
+LARGE_MJX="python3 -m spong_mj.sweep --preset large --no-progress --force --out l.npz"
+timed large_mjx_cold new /tmp/cc-l $LARGE_MJX
+timed large_mjx_warm new /tmp/cc-l $LARGE_MJX
 # where the warm analytic command goes: imports, the map, the PNG
 PYTHONPATH=/tmp/site:$ROOT/src SPONG_MJ_COMPILE_CACHE=/tmp/cc-a python3 -X importtime -m spong_mj.sweep --preset large \
   --engine analytic --no-progress --force --out a.npz 2> /tmp/run/imp.txt > /dev/null
