@@ -58,4 +58,4 @@ plots.plot_map(ds, "/tmp/run/a_again.png"); t3 = time.perf_counter()
 plots.plot_map(ds, "/tmp/run/a_again.png"); t4 = time.perf_counter()
 print(f"import plots {t1 - t:.2f} s, open the map {t2 - t1:.2f} s, plot_map first {t3 - t2:.2f} s, again {t4 - t3:.2f} s")
 PY
-cp /tmp/run/*.log "$OUT"/ 2>/dev/null; cp /tmp/run/map_new.png "$OUT"/ 2>/dev/null
+(cd /tmp/run && tar -czf "$OUT/logs.tgz" ./*.log); cp /tmp/run/map_new.png "$OUT"/ 2>/dev/null
