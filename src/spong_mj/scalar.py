@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 
 import numpy as np
 
 from spong_mj.xp import Traced, Vec, _componentwise, _VecNamespace
-
 
 
 def _binary(template: str):
@@ -241,40 +241,42 @@ def _inlined(lines, returned: str) -> tuple[list[str], str]:
     a nested expression operation by operation, as the lines did, so the numbers are the same bit
     for bit; the values are computed at the same point relative to the calls, and every one
     that was computed still is (none moved into a branch)."""
-    uses: dict[str, int] = {}
-    for text in [expression for _, expression, _ in lines] + [returned]:
-        for name in _NAME.findall(text):
-            uses[name] = uses.get(name, 0) + 1
-    pending: dict[str, tuple[str, int]] = {}  # name -> (its expression, parenthesised; nesting depth)
+    uses = Counter(name for text in [*(expression for _, expression, _ in lines), returned]
+                   for name in _NAME.findall(text))
+    pending: dict[str, tuple[str, int]] = {}  # name -> (its expression, how deeply it nests)
+    body: list[str] = []
+
+    def write(names) -> None:
+        """Lines of their own for the pending values among names."""
+        for name in [n for n in names if n in pending]:
+            body.append(f"    {name} = {pending.pop(name)[0]}")
 
     def substitute(expression: str) -> tuple[str, int]:
-        if " if " in expression:  # its operands get lines of their own, before it
-            for name in _NAME.findall(expression):
-                if name in pending:
-                    body.append(f"    {name} = {pending.pop(name)[0][1:-1]}")
+        """expression with the pending values it uses written in, and how deeply it then nests."""
+        if " if " in expression:  # a conditional expression: its operands get lines of their own, before it
+            write(_NAME.findall(expression))
             return expression, 0
         depth = 0
 
         def replace(match):
             nonlocal depth
-            text, d = pending.pop(match.group(), (match.group(), 0))
-            depth = max(depth, d)
-            return text
+            if match.group() not in pending:
+                return match.group()
+            text, nesting = pending.pop(match.group())
+            depth = max(depth, nesting)
+            return f"({text})"
 
         return _NAME.sub(replace, expression), depth
 
-    body: list[str] = []
     for target, expression, kept in lines:
         expression, depth = substitute(expression)
         if kept:
-            body += [f"    {name} = {text[1:-1]}" for name, (text, _) in pending.items()]
-            pending.clear()
-        elif uses.get(target) == 1 and depth < _MAX_INLINED_DEPTH:
-            pending[target] = (f"({expression})", depth + 1)
+            write(list(pending))  # the values used after the call are computed before it, as before
+        elif uses[target] == 1 and depth < _MAX_INLINED_DEPTH:
+            pending[target] = (expression, depth + 1)
             continue
         body.append(f"    {target} = {expression}")
-    returned, _ = substitute(returned)
-    body += [f"    {name} = {text[1:-1]}" for name, (text, _) in pending.items()]
+    returned, _ = substitute(returned)  # the return uses every value still pending
     return body, returned
 
 
