@@ -1,12 +1,15 @@
 """Shared fixtures: float64 JAX, the default model, and jitted functions built once per session."""
 
 import os
+import tempfile
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 # the commands' persistent compilation cache stays off in tests (hermetic), except where a test sets a folder
 os.environ.setdefault("SPONG_MJ_COMPILE_CACHE", "off")
+# the MuJoCo C loop's compiled libraries go to a folder of this run's, not the user's cache
+os.environ.setdefault("SPONG_MJ_NATIVE_CACHE", tempfile.mkdtemp(prefix="spong_mj_native_tests_"))
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

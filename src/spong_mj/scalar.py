@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
+from typing import NamedTuple
 
 import numpy as np
 
@@ -124,6 +125,57 @@ _RESULT_KIND = {  # template -> the result's type from its operands' types
 }
 
 
+# The operations in C, on doubles, with Python's numbers: a line is one operation on named values
+# (no precedence or order of evaluation to keep), / and % by zero and int() of nan or inf set
+# `fault` (`C_FAULTS`: Python raises there), % is Python's (the sign of the divisor), and sign, maximum and
+# minimum propagate NaN as the Python program does.  arctan has none: the program's is NumPy's,
+# whose last digit differs from the C library's.
+_C_TEMPLATES = {
+    "{} + {}": "{} + {}", "{} - {}": "{} - {}", "{} * {}": "{} * {}", "{} / {}": "DIV({}, {})",
+    "{} % {}": "MOD({}, {})", "-{}": "-{}", "abs({})": "fabs({})",
+    "{} & {}": "(double)((long long){} & (long long){})", "{} | {}": "(double)((long long){} | (long long){})",
+    **{f"{{}} {op} {{}}": f"(double)({{}} {op} {{}})" for op in ("<", "<=", ">", ">=", "==", "!=")},
+    "not {}": "(double)!{}", "bool({})": "(double)({} != 0.0)", "int({})": "INT({})", "float({})": "{}",
+    "cos({})": "cos({})", "sin({})": "sin({})", "sign({})": "py_sign({})", "isfinite({})": "(double)isfinite({})",
+    _MAXIMUM: "(({0} >= {1} || {0} != {0}) ? {0} : {1})", _MINIMUM: "(({0} <= {1} || {0} != {0}) ? {0} : {1})",
+    _WHERE: "({0} != 0.0 ? {1} : {2})",
+}
+_NO_C_FORM = {"arctan": " (NumPy's arctan differs from the C library's in the last digit)"}
+C_PRELUDE = """#include <math.h>
+#define DIV(a, b) ((b) == 0.0 ? (fault |= 1, 0.0) : (a) / (b))
+#define MOD(a, b) ((b) == 0.0 ? (fault |= 1, 0.0) : py_mod(a, b))
+#define INT(a) (isfinite(a) ? trunc(a) : (fault |= isnan(a) ? 2 : 4, 0.0))
+static double py_mod(double a, double b) {  /* CPython's float_rem */
+    double m = fmod(a, b);
+    if (m != 0.0) { if ((b < 0) != (m < 0)) m += b; } else m = copysign(0.0, b);
+    return m;
+}
+static double py_sign(double a) { return isnan(a) ? a : (double)((a > 0) - (a < 0)); }
+"""
+C_FAULTS = {1: (ZeroDivisionError, "float division by zero"),
+            2: (ValueError, "cannot convert float NaN to integer"),
+            4: (OverflowError, "cannot convert float infinity to integer")}
+
+
+def _c_literal(value) -> str:
+    """A number as C text (a double), parenthesised where negative; a traced number's name."""
+    if isinstance(value, Sym):
+        return value.name
+    _literal(value)  # a number, or TypeError
+    number = float(value)
+    text = {"inf": "INFINITY", "-inf": "-INFINITY", "nan": "NAN"}.get(repr(number), repr(number))
+    return f"({text})" if text.startswith("-") else text
+
+
+def _c_expression(template: str, operands, kind) -> str | None:
+    """The operation in C on doubles, or None where it has none (`_C_TEMPLATES`) or a number's
+    type is not known."""
+    c = _C_TEMPLATES.get(template)
+    if c is None or kind is None or any(_kind(a) is None for a in operands):
+        return None
+    return c.format(*map(_c_literal, operands))
+
+
 def _constant(value, *equal_to) -> bool:
     """Whether value is a constant equal to one of equal_to (with its sign, for a zero)."""
     return not isinstance(value, Sym) and _kind(value) is not None and any(
@@ -165,8 +217,19 @@ def _without_line(template: str, operands, kind):
 _NAME = re.compile(r"\bv\d+\b")
 
 
+class _Line(NamedTuple):
+    """One line of a program: target = expression (Python text); kept: an external call, kept for
+    its side effects; c: the line in C (`c_function`): an expression, or for a call (its `CForm`,
+    the C texts of its arguments, the names of its results); None where it has no C form."""
+
+    target: str
+    expression: str
+    kept: bool
+    c: object
+
+
 class _Program:
-    """The lines recorded by traced numbers, in order, as (target, expression, kept).
+    """The lines recorded by traced numbers, in order (`_Line`).
 
     An expression recorded twice gets one name; an operation whose result is known
     without computing (`_without_line`) gets none; a call of an `external` function
@@ -174,7 +237,7 @@ class _Program:
     """
 
     def __init__(self):
-        self.lines: list[tuple[str, str, bool]] = []
+        self.lines: list[_Line] = []
         self.names: dict[str, str] = {}  # expression -> name
         self.functions: dict[str, object] = {}  # the program's globals for its external calls
         self.n_names = 0
@@ -194,15 +257,16 @@ class _Program:
             return Sym(self, name, kind)
         result = self.new(kind)
         self.names[expression] = result.name
-        self.lines.append((result.name, expression, False))
+        self.lines.append(_Line(result.name, expression, False, _c_expression(template, operands, kind)))
         return result
 
-    def call(self, fn, args, result_example):
-        """fn(*args) as a kept line; its result traced like result_example."""
+    def call(self, fn, args, result_example, c_form):
+        """fn(*args) as a kept line; its result traced like result_example; c_form: its `CForm`."""
         function = f"f{len(self.functions)}"
         self.functions[function] = fn
         result = self.traced(result_example)
-        self.lines.append((_text(result), f"{function}({', '.join(map(_text, args))})", True))
+        c = (c_form, [_c_literal(a) for a in leaves(args)], [leaf.name for leaf in leaves(result)])
+        self.lines.append(_Line(_text(result), f"{function}({', '.join(map(_text, args))})", True, c))
         return result
 
     def traced(self, example):
@@ -212,23 +276,54 @@ class _Program:
             return type(example)(*parts) if hasattr(example, "_fields") else Vec(parts)
         return self.new(_kind(example))
 
+    def needed(self, result) -> list[_Line]:
+        """The lines that the result needs, and the calls, in order."""
+        needed, lines = set(_NAME.findall(_text(result))), []
+        for line in reversed(self.lines):
+            if line.kept or line.target in needed:
+                lines.append(line)
+                needed.update(_NAME.findall(line.expression))
+        return lines[::-1]
+
     def source(self, params, result) -> tuple[str, int]:
         """The function's text: unpack the parameters, run the lines the result needs and the calls,
         return it; and the number of operations it computes, the calls not counted.
 
         A value used once, before the next call and not in a conditional expression, is written
         into its use, parenthesised, instead of a line of its own (`_inlined`)."""
-        returned = _text(result)
-        needed, lines = set(_NAME.findall(returned)), []
-        for target, expression, kept in reversed(self.lines):
-            if kept or target in needed:
-                lines.append((target, expression, kept))
-                needed.update(_NAME.findall(expression))
-        body, returned = _inlined(lines[::-1], returned)
+        lines = self.needed(result)
+        body, returned = _inlined([line[:3] for line in lines], _text(result))
         head = [f"    {_text(p)} = p{i}" for i, p in enumerate(params)]
         signature = ", ".join(f"p{i}" for i in range(len(params)))
-        operations = sum(not kept for _, _, kept in lines)
+        operations = sum(not line.kept for line in lines)
         return "\n".join([f"def program({signature}):", *head, *body, f"    return {returned}"]), operations
+
+    def c_source(self, name: str, params, result, forms: list) -> str:
+        """The function in C (`c_function`); forms: the CForms of the calls so far, by slot (this
+        function's new ones are appended).  Raises NoCForm where a line has none."""
+        body = [f"static int {name}(const double *restrict p, double *restrict r, void *const *h) {{",
+                "    int fault = 0;"]
+        body += [f"    const double {leaf.name} = p[{i}];" for i, leaf in enumerate(leaves(params))]
+        for line in self.needed(result):
+            if line.c is None:
+                function = re.match(r"(\w+)\(", line.expression)
+                what = function.group(1) if function else repr(line.expression)
+                raise NoCForm(f"{what} has no C form with the same numbers{_NO_C_FORM.get(what, '')}")
+            if not line.kept:
+                body.append(f"    const double {line.target} = {line.c};")
+                continue
+            form, args, results = line.c
+            if form is None:
+                raise NoCForm(f"the external call {line.expression!r} has no C form")
+            if not any(f is form for f in forms):
+                forms.append(form)
+            slot = next(i for i, f in enumerate(forms) if f is form)
+            out = f"o{len(body)}"
+            body += ["    if (fault) return fault;", f"    double {out}[{max(len(results), 1)}];",
+                     f"    {form.name}(h + {2 * slot}, (const double[]){{{', '.join(args) or '0.0'}}}, {out});"]
+            body += [f"    const double {r} = {out}[{j}];" for j, r in enumerate(results)]
+        body += [f"    r[{i}] = {_c_literal(leaf)};" for i, leaf in enumerate(leaves(result))]
+        return "\n".join([*body, "    return fault;", "}"])
 
 
 _MAX_INLINED_DEPTH = 24  # parentheses nested in one expression, well inside the parser's limit
@@ -280,24 +375,41 @@ def _inlined(lines, returned: str) -> tuple[list[str], str]:
     return body, returned
 
 
-def external(fn, result_example):
+class CForm(NamedTuple):
+    """An external function in C, for `c_function`: `body` defines
+    `static void NAME(void *const *h, const double *a, double *o)`, which reads the numbers of the
+    call's arguments from a and writes its results to o, in order; h: the call's two pointers
+    (`handles`, the objects' `_address`: an mjModel and an mjData)."""
+
+    name: str
+    body: str
+    handles: tuple
+
+
+class NoCForm(ValueError):
+    """A traced function that `c_function` cannot write in C with the same numbers."""
+
+
+def external(fn, result_example, c_form: CForm | None = None):
     """fn as one operation of a scalar program: called at run time, in order, with the numbers
-    of its (traced) arguments; its result, numbers shaped like result_example, is traced on."""
+    of its (traced) arguments; its result, numbers shaped like result_example, is traced on.
+    c_form: the same call in C, for `c_function`."""
 
     def call(*args):
-        program = next((leaf.program for leaf in _leaves(args) if isinstance(leaf, Sym)), None)
+        program = next((leaf.program for leaf in leaves(args) if isinstance(leaf, Sym)), None)
         if program is None:
             raise TypeError(f"{getattr(fn, '__name__', fn)}: an external function is called from a traced function"
                             " with traced arguments")
-        return program.call(fn, args, result_example)
+        return program.call(fn, args, result_example, c_form)
 
     return call
 
 
-def _leaves(tree):
+def leaves(tree):
+    """The numbers of a nested tuple/list (a tree of them), in order."""
     if isinstance(tree, (tuple, list)):
         for t in tree:
-            yield from _leaves(t)
+            yield from leaves(t)
     else:
         yield tree
 
@@ -348,6 +460,34 @@ def scalar_program(fn, *example):
     exec(compile(source, f"<scalar program {getattr(fn, '__qualname__', fn)}>", "exec"), scope)
     scope["program"].source, scope["program"].operations = source, operations
     return scope["program"]
+
+
+class CFunction(NamedTuple):
+    """A traced function in C (`c_function`): `text` defines `static int NAME(const double *p,
+    double *r, void *const *h)`, which reads the numbers of the arguments from p and writes those
+    of the result to r, in order, and returns a fault (`C_FAULTS`; 0: none); result_kinds: the
+    result's numbers' Python types (bool, int or float)."""
+
+    name: str
+    text: str
+    n_params: int
+    result_kinds: tuple
+
+
+def c_function(fn, *example, name: str, forms: list) -> CFunction:
+    """fn traced as `scalar_program` traces it, written as a C function of doubles that computes the
+    same numbers bit for bit (each line one operation, in order, as in the Python program; compile
+    without contracting or reassociating floating point, and without fusing sin and cos).
+
+    forms: the `CForm`s of the external calls by slot, shared by the functions of one C file: the
+    function's calls pass h + 2 x slot, and those not yet in forms are appended.  Raises NoCForm
+    where an operation or a call has no C form.
+    """
+    program = _Program()
+    params = [program.traced(e) for e in example]
+    result = fn(*params)
+    text = program.c_source(name, params, result, forms)
+    return CFunction(name, text, sum(1 for _ in leaves(params)), tuple(_kind(r) for r in leaves(result)))
 
 
 def _traced(template: str, eager, *operands):
