@@ -111,13 +111,15 @@ def springs_and_dampers(spec):
 @pytest.mark.parametrize("law, feedback, duration", [("pfl1", "continuous", 20.0), ("pfl1", "zoh", 5.0),
                                                      ("pfl2", "continuous", 5.0), ("energy", "continuous", 5.0)])
 def test_mujoco_c_loop_equals_the_numpy_reference_loop(model, law, feedback, duration):
-    """Over 20 s (pfl1 continuous) or 5 s, each past the capture where the law captures (~1.8-2.3 s)."""
+    """Over 20 s (pfl1 continuous) or 5 s, each past the capture where the law captures (~1.8-2.3 s);
+    compiled to C but for pfl2 (`tests/test_native.py`: the same numbers on either path)."""
     config = ControllerConfig.for_law(law, feedback=feedback)
     traj = simulate(model, config, X0, duration)
     n = steps_for(duration, 1e-3) + 1
     assert traj.x.shape == (n, 4) and traj.mode.dtype == np.int32
     how = "mj_step" if feedback == "zoh" else "qacc solved from MuJoCo's M and bias as MuJoCo solves it"
-    assert traj.meta["path"] == f"MuJoCo C, traced scalar program per step, {how}"
+    loop = "traced scalar program per step" if law == "pfl2" else "the loop compiled to C"  # pfl2: arctan
+    assert traj.meta["path"].startswith(f"MuJoCo C, {loop}, {how}")
     assert_same_run(traj, reference_loop(model, config, duration))
 
 

@@ -7,11 +7,14 @@ code, traced once per rollout (`spong_mj.scalar`).
 
 from __future__ import annotations
 
+import ctypes
+
 import jax
 import mujoco
 import numpy as np
 
 from spong_mj import analytic, controllers, disturb, metrics
+from spong_mj import native as native_code
 from spong_mj.controllers import Gains, Loop, Nominal
 from spong_mj.disturb import Disturbances
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
@@ -19,15 +22,18 @@ from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.mjterms import BoundData, accelerations_from_terms, mujoco_accelerations
 from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
-from spong_mj.scalar import TRACE, external, scalar_program
+from spong_mj.errors import InputError
+from spong_mj.scalar import C_FAULTS, C_PRELUDE, TRACE, NoCForm, c_function, external, leaves, scalar_program
 from spong_mj.xp import Vec
 
 
 def simulate_mujoco(
     model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
     rule: SuccessRule, disturbances: Disturbances | None = None, controller_model: AcrobotModel | None = None,
+    native: bool | None = None,
 ):
-    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample and the Verdict.
+    """The closed loop on MuJoCo C (float64): returns x, tau, mode, energy per sample, the Verdict and
+    the path that ran, in words (`loop_path`).
 
     Each step runs as one scalar program (`spong_mj.xp`): the RK4 stages, the laws and
     the metrics traced once for each supervisor mode a step can run in (the other mode's
@@ -44,9 +50,10 @@ def simulate_mujoco(
     bound = BoundData(mj, mujoco.MjData(mj))
     c = model.params.lumped()
     gear = model.torque_per_ctrl
-    forward = external(bound.forward, bound.read())
-    accelerate = external(bound.accelerate, [0.0] * 2)
-    step_mujoco = external(bound.step, [0.0] * 4)
+    c_forms = bound.c_forms()
+    forward = external(bound.forward, bound.read(), c_forms["forward"])
+    accelerate = external(bound.accelerate, [0.0] * 2, c_forms["accelerate"])
+    step_mujoco = external(bound.step, [0.0] * 4, c_forms["step"])
 
     def terms(x, forward=forward, bound=bound):
         """(M, h + phi) at x: x written into data, its position and velocity stages run."""
@@ -56,7 +63,8 @@ def simulate_mujoco(
 
     if controller_model is not None:
         controller_bound = BoundData(controller_model.mj, mujoco.MjData(controller_model.mj))
-        controller_forward = external(controller_bound.forward, controller_bound.read())
+        controller_forward = external(controller_bound.forward, controller_bound.read(),
+                                      controller_bound.c_forms()["forward"])
 
     def controller_terms(x):
         """M and the bias of the controller's model at x (the plant's without a controller_model)."""
@@ -81,40 +89,49 @@ def simulate_mujoco(
             qdd = accelerate(tau / gear)
         return TRACE.concatenate([x[..., 2:], qdd], -1)
 
-    def sample(x, mode, k, tally):
-        """Sample k at x: the mode, the torque applied from it, the energy, the new tally, and
-        the plant's (M, h + phi) at x."""
-        plant, (M, b) = stage_terms(x)
-        mode = controllers.next_mode(mode, x, law, gains, nominal)
-        tau = controllers.torque(M, b, x, mode, law, gains, nominal)
-        energy = analytic.total_energy(c, x)
-        return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule), plant
+    def undisturbed(gains, nominal):
+        """sample and step_and_sample of the undisturbed loop under these gains and nominal model
+        (numbers, or a C function's traced parameters)."""
 
-    def continuous_step(x, mode, tau, plant):
-        """One RK4 step from x, the torque re-evaluated at each stage; tau and plant: the
-        torque and the plant's (M, h + phi) at x."""
-        k = derivative(x, tau, plant)
-        total = STAGE_WEIGHT[0] * k
-        for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
-            xs = x + offset * dt * k
-            plant, (M, b) = stage_terms(xs)
-            k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal), plant)
-            total = total + weight * k
-        return x + (dt / 6.0) * total
+        def sample(x, mode, k, tally):
+            """Sample k at x: the mode, the torque applied from it, the energy, the new tally, and
+            the plant's (M, h + phi) at x."""
+            plant, (M, b) = stage_terms(x)
+            mode = controllers.next_mode(mode, x, law, gains, nominal)
+            tau = controllers.torque(M, b, x, mode, law, gains, nominal)
+            energy = analytic.total_energy(c, x)
+            return mode, tau, energy, metrics.observe(tally, k, x, mode, tau, energy, rule), plant
 
-    def zoh_step(x, mode, tau, plant):
-        """One mj_step (MuJoCo's RK4) from x, whose stages data holds, with tau held."""
-        state = step_mujoco(tau / gear)
-        return mujoco_to_paper(state[..., :2], state[..., 2:])
+        def continuous_step(x, mode, tau, plant):
+            """One RK4 step from x, the torque re-evaluated at each stage; tau and plant: the
+            torque and the plant's (M, h + phi) at x."""
+            k = derivative(x, tau, plant)
+            total = STAGE_WEIGHT[0] * k
+            for offset, weight in zip(STAGE_OFFSET[1:], STAGE_WEIGHT[1:]):
+                xs = x + offset * dt * k
+                plant, (M, b) = stage_terms(xs)
+                k = derivative(xs, controllers.torque(M, b, xs, mode, law, gains, nominal), plant)
+                total = total + weight * k
+            return x + (dt / 6.0) * total
 
-    step = continuous_step if law.feedback == "continuous" else zoh_step
-    def step_and_sample(x, mode, tau, k, tally, plant):
-        """One step from sample k - 1 (x, the mode and torque applied from it, the plant's terms
-        there), then sample k: its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau,
-        the tally and the plant's terms."""
-        x = step(x, mode, tau, plant)
-        mode, tau, energy, tally, plant = sample(x, mode, k, tally)
-        return (*x, tau, mode, energy), x, mode, tau, tally, plant
+        def zoh_step(x, mode, tau, plant):
+            """One mj_step (MuJoCo's RK4) from x, whose stages data holds, with tau held."""
+            state = step_mujoco(tau / gear)
+            return mujoco_to_paper(state[..., :2], state[..., 2:])
+
+        step = continuous_step if law.feedback == "continuous" else zoh_step
+
+        def step_and_sample(x, mode, tau, k, tally, plant):
+            """One step from sample k - 1 (x, the mode and torque applied from it, the plant's terms
+            there), then sample k: its (x, tau, mode, energy) as one flat tuple, and its x, mode, tau,
+            the tally and the plant's terms."""
+            x = step(x, mode, tau, plant)
+            mode, tau, energy, tally, plant = sample(x, mode, k, tally)
+            return (*x, tau, mode, energy), x, mode, tau, tally, plant
+
+        return sample, step_and_sample
+
+    sample, step_and_sample = undisturbed(gains, nominal)
 
     dist = disturbances if disturbances is not None and disturbances.active else None
     if dist is not None:
@@ -170,6 +187,16 @@ def simulate_mujoco(
         first = scalar_program(lambda x, tally, z: sample(x, mode, 0, tally, x, 0.0, z), x, tally, [0.0] * 5)
         first_sample = lambda x, tally: (*first(x, tally, drive[0][2:]), None)  # noqa: E731
 
+    compiled, why_not = None, None
+    if dist is None and native is not False:
+        try:
+            compiled = compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,
+                                     ([[0.0] * 2] * 2, [0.0] * 2), as_numbers((gains, nominal)))
+        except (NoCForm, native_code.NativeUnavailable) as e:
+            if native:
+                raise InputError(f"native=True, but this loop cannot be compiled: {e}") from None
+            why_not = str(e)
+
     def advance_in(mode):
         """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
         if dist is not None:
@@ -178,15 +205,18 @@ def simulate_mujoco(
         return scalar_program(lambda x, tau, k, tally, plant: step_and_sample(x, mode, tau, k, tally, plant),
                               x, 0.0, 1, tally, ([[0.0] * 2] * 2, [0.0] * 2))
 
-    advance = {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
+    advance = {} if compiled else {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
     saved = (mj.opt.timestep, mj.opt.integrator)
     mj.opt.timestep, mj.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
     try:
         mode, tau, energy, tally, plant = first_sample(x, tally)
         samples = [*x, tau, mode, energy]  # flat numbers: nothing for the garbage collector to trace
+        if compiled:
+            more, tally = compiled(x, tau, mode, tally, plant, n_steps)
+            samples = np.concatenate([samples, more])
         states = [x]
         delay = 0 if dist is None else spec.max_delay
-        for k in range(1, n_steps + 1):
+        for k in range(1, 0 if compiled else n_steps + 1):
             if tally[DIVERGED]:
                 break
             if dist is None:
@@ -200,14 +230,91 @@ def simulate_mujoco(
         mj.opt.timestep, mj.opt.integrator = saved
     tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
     verdict = metrics.finish(tally, n_steps, dt, rule)
-    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)))
+    path = loop_path(model, law.feedback, disturbances, compiled=compiled is not None, why_not=why_not)
+    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)), path)
+
+
+def compiled_loop(step_and_sample_for, x, tally, plant, params):
+    """The undisturbed loop's steps 1..n in C, in one call: run(x, tau, mode, tally, plant, n_steps)
+    -> (the samples after sample 0, flat, as `simulate_mujoco` keeps them; the last tally).
+
+    step_and_sample_for(*params): the loop's step_and_sample under params (the gains and the
+    nominal model), traced with params as parameters, so that one compiled library serves every
+    gain; one C function per supervisor mode (`spong_mj.scalar.c_function`, the same numbers as the
+    scalar programs), its MuJoCo calls made in C on the same mjData (`BoundData.c_forms`).  Raises
+    NoCForm or NativeUnavailable where the loop cannot be written in C or compiled here.
+    """
+    modes = (controllers.SWING, controllers.BALANCE)
+    forms = []
+    functions = [c_function(lambda x, tau, k, tally, plant, params, mode=mode: step_and_sample_for(*params)(
+        x, mode, tau, k, tally, plant), x, 0.0, 1, tally, plant, params, name=f"advance_{mode}", forms=forms)
+        for mode in modes]
+    n_x, n_tally, n_plant = (len(list(leaves(t))) for t in (x, tally, plant))
+    n_in = functions[0].n_params
+    at_k, at_tally, at_mode = n_x + 1, n_x + 2, n_in  # the state: the parameters, then the mode
+    diverged = at_tally + sum(len(list(leaves(v))) for v in tally[:DIVERGED])
+    out_x = 3 + n_x  # each result: the sample (x, tau, mode, energy), x, mode, tau, tally, plant
+    dispatch = " else ".join(f"if (s[{at_mode}] == {m}) *fault = advance_{m}(s, r, h);" for m in modes)
+    driver = f"""
+long run_loop(long n_steps, double *s, double *samples, void *const *h, int *fault) {{
+    double r[{out_x + n_x + 2 + n_tally + n_plant}];
+    for (long k = 1; k <= n_steps; k++) {{
+        if (s[{diverged}] != 0.0) return k - 1;
+        s[{at_k}] = (double)k;
+        {dispatch}
+        if (*fault) return k - 1;
+        memcpy(samples + {out_x} * (k - 1), r, {out_x} * sizeof(double));
+        memcpy(s, r + {out_x}, {n_x} * sizeof(double));
+        s[{at_mode}] = r[{out_x + n_x}];
+        s[{n_x}] = r[{out_x + n_x + 1}];
+        memcpy(s + {at_tally}, r + {out_x + n_x + 2}, {n_tally + n_plant} * sizeof(double));
+    }}
+    return n_steps;
+}}
+"""
+    bodies = {form.name: form.body for form in forms}
+    source = "\n".join([C_PRELUDE, "#include <string.h>", "#include <mujoco/mujoco.h>", *bodies.values(),
+                        *(f.text for f in functions), driver])
+    run_loop = native_code.library(source).run_loop
+    pointer = ctypes.POINTER(ctypes.c_double)
+    run_loop.argtypes = [ctypes.c_long, pointer, pointer, ctypes.POINTER(ctypes.c_void_p),
+                         ctypes.POINTER(ctypes.c_int)]
+    run_loop.restype = ctypes.c_long
+    handles = [obj for form in forms for obj in form.handles]
+    flat_params = list(leaves(params))
+
+    def run(x, tau, mode, tally, plant, n_steps):
+        state = np.array([*x, tau, 0, *leaves(tally), *leaves(plant), *flat_params, mode], dtype=float)
+        samples = np.empty(out_x * n_steps)
+        h = (ctypes.c_void_p * len(handles))(*(obj._address for obj in handles))
+        fault = ctypes.c_int(0)
+        done = run_loop(n_steps, state.ctypes.data_as(pointer), samples.ctypes.data_as(pointer), h,
+                        ctypes.byref(fault))
+        if fault.value:
+            error, message = C_FAULTS[fault.value & -fault.value]
+            raise error(f"{message} (the compiled MuJoCo C loop, step {done + 1})")
+        values = iter(state[at_tally:at_tally + n_tally].tolist())
+        return samples[:out_x * done], _filled(tally, values)
+
+    return run
+
+
+def _filled(example, values):
+    """example's structure (NamedTuples, tuples, lists) with its numbers taken from values, in
+    order, each as its example's Python type."""
+    if isinstance(example, (tuple, list)):
+        parts = [_filled(e, values) for e in example]
+        return type(example)(*parts) if hasattr(example, "_fields") else type(example)(parts)
+    return type(example)(next(values))
 
 
 DIVERGED = metrics.Tally._fields.index("diverged")
 
 
-def loop_path(model: AcrobotModel, feedback: str, disturbances: Disturbances | None = None) -> str:
-    """Which MuJoCo C path `simulate_mujoco` runs, in words: zoh steps with mj_step; continuous
+def loop_path(model: AcrobotModel, feedback: str, disturbances: Disturbances | None = None,
+              compiled: bool = False, why_not: str | None = None) -> str:
+    """Which MuJoCo C path `simulate_mujoco` ran, in words: its steps compiled to C or traced scalar
+    programs in Python (why_not: why they were not compiled); zoh steps with mj_step; continuous
     feedback takes M and the bias from MuJoCo at every RK4 stage and its qacc either from
     MuJoCo's acceleration stages or, where `accelerations_from_terms` holds, solved from M and
     the bias as MuJoCo solves it (the same numbers, one MuJoCo call fewer per stage);
@@ -220,7 +327,9 @@ def loop_path(model: AcrobotModel, feedback: str, disturbances: Disturbances | N
         how = "qacc solved from MuJoCo's M and bias as MuJoCo solves it"
     else:
         how = "qacc by MuJoCo's acceleration stages"
-    return f"MuJoCo C, traced scalar program per step, {how}"
+    if compiled:
+        return f"MuJoCo C, the loop compiled to C, {how}"
+    return f"MuJoCo C, traced scalar program per step, {how}" + (f" (not compiled: {why_not})" if why_not else "")
 
 
 def disturbance_drive(spec, dv, n_steps: int, dt: float) -> list[list[float]]:
@@ -235,6 +344,12 @@ def disturbance_drive(spec, dv, n_steps: int, dt: float) -> list[list[float]]:
     else:
         ext = (np.zeros(n_steps + 1),) * 2
     return np.stack([*np.broadcast_arrays(*ext), *z], -1).tolist()
+
+
+def as_arrays(nominal: Nominal) -> Nominal:
+    """A traced nominal model with K and S as arrays of traced numbers, indexed as the laws index them."""
+    return nominal._replace(K=np.array(list(nominal.K), dtype=object),
+                            S=np.array([list(row) for row in nominal.S], dtype=object))
 
 
 def as_numbers(tree):

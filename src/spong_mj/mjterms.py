@@ -13,7 +13,7 @@ import numpy as np
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.errors import InputError
 from spong_mj.model import AcrobotModel, constraint_elements, contacts_off, plain_motor
-from spong_mj.scalar import scalar_program
+from spong_mj.scalar import CForm, scalar_program
 from spong_mj.xp import namespace
 
 # paper_to_mujoco on four numbers, compiled to plain floats
@@ -73,6 +73,29 @@ class BoundData:
             return qpos.tolist() + qvel.tolist()
 
         self.read, self.forward, self.accelerate, self.step = read, forward, accelerate, step
+
+    def c_forms(self):
+        """forward, accelerate and step in C (`spong_mj.scalar.CForm`s, named by what they read),
+        on this model and data: the same MuJoCo calls, the same numbers written and read."""
+        handles = (self.mj, self.data)
+        reads = ["M[0]", "M[1]", "M[2]", "qfrc_bias[0]", "qfrc_bias[1]"]
+        reads += ["qfrc_passive[0]", "qfrc_passive[1]"] if self.reads_passive else []
+
+        def form(name, writes, calls, reads):
+            body = "\n".join([
+                f"static void {name}(void *const *h, const double *a, double *o) {{",
+                "    const mjModel *m = h[0];", "    mjData *d = h[1];",
+                *(f"    d->{w} = a[{i}];" for i, w in enumerate(writes)), *(f"    {c};" for c in calls),
+                *(f"    o[{i}] = d->{r};" for i, r in enumerate(reads)), "}"])
+            return CForm(name, body, handles)
+
+        return {
+            "forward": form(f"forward_reading_{len(reads)}", ["qpos[0]", "qpos[1]", "qvel[0]", "qvel[1]"],
+                            ["mj_fwdPosition(m, d)", "mj_fwdVelocity(m, d)"], reads),
+            "accelerate": form("accelerate", ["ctrl[0]"], [f"mj_forwardSkip(m, d, {_FROM_VELOCITY_STAGE}, 1)"],
+                               ["qacc[0]", "qacc[1]"]),
+            "step": form("step", ["ctrl[0]"], ["mj_step(m, d)"], ["qpos[0]", "qpos[1]", "qvel[0]", "qvel[1]"]),
+        }
 
     def split(self, reading) -> tuple[list, list]:
         """(M, h + phi) of a `read()` (floats, or traced numbers): M a list of rows, h + phi a list.

@@ -387,11 +387,11 @@ def simulate(
         disturbances.spec(dt).check_feedback(config.feedback)
         meta["disturbances"] = dataclasses.asdict(disturbances)
     if engine == "mujoco":
-        from spong_mj.cloop import loop_path, simulate_mujoco
+        from spong_mj.cloop import simulate_mujoco
 
-        x, tau, mode, energy, verdict = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule,
-                                                        disturbances, controller_model if own_model else None)
-        meta["dtype"], meta["path"] = "float64", loop_path(model, config.feedback, disturbances)
+        x, tau, mode, energy, verdict, path = simulate_mujoco(model, law, gains, nominal, x0, n_steps, dt, rule,
+                                                              disturbances, controller_model if own_model else None)
+        meta["dtype"], meta["path"] = "float64", path
     else:
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)
