@@ -6,7 +6,10 @@
 
 Times `spong_mj.cloop.simulate_mujoco` (the loop itself, as `simulate(..., engine="mujoco")`
 runs it, tracing of its programs included) from the near-hanging start, for continuous
-and zoh feedback, and prints the best and the median wall time of `--repeat` runs and
+and zoh feedback, each compiled to C (what `simulate` runs, the library loaded from the
+cache: the first run, which compiles it into an empty cache folder, is printed on its own)
+and as the Python scalar programs (native=False, the path without a C compiler), and
+prints the best and the median wall time of `--repeat` runs and
 the best CPU time of the process, each figure with the machine (CPU model, logical
 CPUs) and the load average before and after: on a shared machine the best figures
 are the least disturbed by other work.  As in `simulate`, the controller (its LQR
@@ -28,6 +31,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,6 +40,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
+from spong_mj import native  # noqa: E402
 from spong_mj.controllers import ControllerConfig, compile_controller  # noqa: E402
 from spong_mj.metrics import SuccessRule  # noqa: E402
 from spong_mj.model import load_model  # noqa: E402
@@ -45,12 +50,14 @@ from spong_mj.rollout import steps_for  # noqa: E402
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
 
 
-def rollout_seconds(model, feedback: str, duration: float, dt: float) -> tuple[float, float]:
-    """(wall, CPU) seconds of one rollout."""
+def rollout_seconds(model, feedback: str, duration: float, dt: float, native: bool) -> tuple[float, float]:
+    """(wall, CPU) seconds of one rollout, its steps compiled to C (native) or the Python programs."""
     law, gains, nominal = compile_controller(ControllerConfig.for_law("pfl1", kp=40.0, kd=8.0, feedback=feedback),
                                              model.params, model.torque_range)
     wall, cpu = time.perf_counter(), time.process_time()
-    simulate_mujoco(model, law, gains, nominal, X0, steps_for(duration, dt), dt, SuccessRule())
+    path = simulate_mujoco(model, law, gains, nominal, X0, steps_for(duration, dt), dt, SuccessRule(),
+                           native=native)[-1]
+    assert ("compiled to C" in path) == native, path
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
@@ -86,22 +93,28 @@ def main() -> int:
           f" mujoco {mujoco.__version__}")
     print(f"one {args.duration:g} s Sigma1 rollout (kp 40, kd 8) at dt = {args.dt:g} s,"
           f" best and median of {args.repeat}:")
-    runs = {"continuous": [], "zoh": [], "drake": []}
+    paths = {f"{feedback} {how}": (feedback, how == "C") for feedback in ("continuous", "zoh")
+             for how in ("C", "Python")}
+    os.environ[native.CACHE_ENV] = tempfile.mkdtemp(prefix="latency_cloop_")  # the first run compiles
+    for feedback in ("continuous", "zoh"):
+        wall, cpu = rollout_seconds(model, feedback, args.duration, args.dt, True)
+        print(f"  {feedback + ' C':15s}  first run, compiling the C loop: wall {wall:.3f} s, CPU {cpu:.3f} s")
+    runs = {name: [] for name in [*paths, "drake"]}
     for _ in range(args.repeat):
-        for feedback in ("continuous", "zoh"):
-            runs[feedback].append(rollout_seconds(model, feedback, args.duration, args.dt))
+        for name, (feedback, compiled) in paths.items():
+            runs[name].append(rollout_seconds(model, feedback, args.duration, args.dt, compiled))
         if args.drake_python:
             runs["drake"].append((drake_seconds(args.drake_python, args.duration), math.nan))
     for name, got in runs.items():
         if got:
             wall, cpu = zip(*got)
-            print(f"  {name:10s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
+            print(f"  {name:15s}  wall: best {min(wall):.3f} s, median {statistics.median(wall):.3f} s;"
                   f"  CPU: best {min(cpu):.3f} s  [{machine}]")
     if runs["drake"]:
         drake = [w for w, _ in runs["drake"]]
-        for feedback in ("continuous", "zoh"):
-            ours = [w for w, _ in runs[feedback]]
-            print(f"  Drake / {feedback}: best {min(drake) / min(ours):.2f}x,"
+        for name in paths:
+            ours = [w for w, _ in runs[name]]
+            print(f"  Drake / {name}: best {min(drake) / min(ours):.2f}x,"
                   f" median {statistics.median(drake) / statistics.median(ours):.2f}x")
     print(f"load average after: {load_average()}")
     return 0

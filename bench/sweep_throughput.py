@@ -12,7 +12,7 @@ online metrics in the loop, dt = 1 ms):
   mjx-unrollU    the same with U RK4 steps per scan iteration
   analytic       spong_mj's pure-JAX engine (eqs. 1-2) as jit(vmap(lax loop)), unroll 1 and U
   analytic-pallas the same rollout code as one fused Pallas kernel per batch (spong_mj.fused; GPU only)
-  mujoco-c       MuJoCo C closed loop (spong_mj.cloop.simulate_mujoco, one Python thread)
+  mujoco-c       MuJoCo C closed loop (spong_mj.cloop.simulate_mujoco, its steps compiled to C, one thread)
   mujoco-rollout MuJoCo C open loop (mujoco.rollout, all cores, controls given in advance): stepping only,
                  no feedback: an upper bound for any C closed loop
 Prints a table and writes JSON (--json).  Timings exclude compilation, which is reported separately.
