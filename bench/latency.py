@@ -5,7 +5,7 @@
 Runs, each in a fresh process: `validate`, `simulate` (one 20 s Sigma1 rollout, kp = 40, kd = 8, on MuJoCo C),
 `render` (a 4 s video), the default map (`make map`'s sweep; the second run recomputes it, --force) and
 `sweep --verify 20` on it (the map reused, 20 cells re-simulated), twice each: the first run with an
-empty JAX compilation cache, the second with the cache the first filled.  Also times one 20 s Sigma1 rollout inside one process (MuJoCo C loop only, continuous and
+empty JAX compilation cache and an empty folder of compiled C loops, the second with what the first kept.  Also times one 20 s Sigma1 rollout inside one process (MuJoCo C loop only, continuous and
 zoh feedback) and, where an interpreter with `drake` is given (an optional benchmark dependency),
 Drake's rollout of the same closed loop (bench/drake_rollout.py) in the same run.  Prints a table and
 writes JSON.  Figures are for the machine it runs on; nothing here is a test.
@@ -79,7 +79,8 @@ def main() -> None:
     if previous.exists():  # keep the figures of commands not run this time
         rows = json.loads(previous.read_text()).get("commands", {})
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(Path(tmp) / "jax-cache")}
+        env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(Path(tmp) / "jax-cache"),
+               "SPONG_MJ_NATIVE_CACHE": str(Path(tmp) / "native-cache")}
         env.pop("JAX_ENABLE_X64", None)
         for name in names:
             first = timed(COMMANDS[name], env, tmp)
