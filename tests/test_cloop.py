@@ -2,6 +2,8 @@
 and the scalar programs of `spong_mj.xp` against NumPy."""
 
 import math
+import sys
+from pathlib import Path
 
 import jax.numpy as jnp
 import mujoco
@@ -12,12 +14,14 @@ from spong_mj import analytic, cloop, controllers, metrics
 from spong_mj.controllers import Capture, ControllerConfig, compile_controller
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
 from spong_mj.metrics import DIVERGED, SuccessRule, Verdict
-from spong_mj.model import default_model_path, load_model
 from spong_mj.mjterms import (BoundData, accelerations_from_terms, has_passive_forces, mass_and_bias,
                               mujoco_accelerations, set_state)
 from spong_mj.rollout import simulate, steps_for
 from spong_mj.scalar import TRACE, external, scalar_program
 from spong_mj.xp import VEC, Vec, as_vec, namespace
+
+sys.path.insert(0, str(Path(__file__).parent))
+from model_edits import odd_motor, springs_and_dampers, variant  # noqa: E402
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
 
@@ -93,21 +97,6 @@ def assert_same_run(traj, ref, atol=1e-12):
         np.testing.assert_array_equal(got, want, err_msg=name)
 
 
-def variant(edit, path=None):
-    """The default model's MjSpec edited by edit(spec): compiled (path None) or loaded from path."""
-    spec = mujoco.MjSpec.from_file(str(default_model_path()))
-    edit(spec)
-    if path is None:
-        return spec.compile()
-    path.write_text(spec.to_xml())
-    return load_model(path)
-
-
-def springs_and_dampers(spec):
-    for joint, stiffness, damping in zip(spec.joints, (0.3, 0.2), (0.05, 0.08)):
-        joint.stiffness, joint.damping = [stiffness, 0.0, 0.0], [damping, 0.0, 0.0]
-
-
 @pytest.mark.parametrize("law, feedback, duration", [("pfl1", "continuous", 20.0), ("pfl1", "zoh", 5.0),
                                                      ("pfl2", "continuous", 5.0), ("energy", "continuous", 5.0)])
 def test_mujoco_c_loop_equals_the_numpy_reference_loop(model, law, feedback, duration):
@@ -121,12 +110,6 @@ def test_mujoco_c_loop_equals_the_numpy_reference_loop(model, law, feedback, dur
     loop = "traced scalar program per step" if law == "pfl2" else "the loop compiled to C"  # pfl2: arctan
     assert traj.meta["path"].startswith(f"MuJoCo C, {loop}, {how}")
     assert_same_run(traj, reference_loop(model, config, duration))
-
-
-def odd_motor(spec):
-    """Gear 3 and gain 0.7: tau / (gear x gain) x gain x gear is not tau in floats."""
-    spec.actuators[0].gear = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    spec.actuators[0].gainprm[0] = 0.7
 
 
 @pytest.mark.parametrize("edit", [None, springs_and_dampers, odd_motor], ids=["default", "damped", "odd motor"])

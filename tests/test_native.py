@@ -5,8 +5,9 @@ import ctypes
 import itertools
 import math
 import os
+import sys
+from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -14,10 +15,19 @@ from spong_mj import cloop, native
 from spong_mj.controllers import ControllerConfig, compile_controller
 from spong_mj.errors import InputError
 from spong_mj.metrics import DIVERGED, SuccessRule
-from spong_mj.model import default_model_path, load_model
 from spong_mj.rollout import simulate, steps_for
-from spong_mj.scalar import C_FAULTS, C_PRELUDE, NoCForm, c_function, external, scalar_program
+from spong_mj.scalar import (
+    C_FAULTS,
+    C_PRELUDE,
+    NoCForm,
+    c_function,
+    external,
+    scalar_program,
+)
 from spong_mj.xp import namespace
+
+sys.path.insert(0, str(Path(__file__).parent))
+from model_edits import odd_motor, springs_and_dampers, variant  # noqa: E402
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])
 SPECIAL = [0.0, -0.0, 1.5, -2.25, 7.0, -7.0, 3.0, 1e308, -1e-310, math.inf, -math.inf, math.nan]
@@ -97,24 +107,6 @@ def test_c_function_refuses_what_it_cannot_write_with_the_same_numbers():
         c_function(lambda a: plain(a)[..., 0] * 2.0, 0.0, name="f", forms=[])
 
 
-def variant_model(tmp_path, name, edit):
-    spec = mujoco.MjSpec.from_file(str(default_model_path()))
-    edit(spec)
-    path = tmp_path / f"{name}.xml"
-    path.write_text(spec.to_xml())
-    return load_model(path)
-
-
-def springs_and_dampers(spec):
-    for joint, stiffness, damping in zip(spec.joints, (0.3, 0.2), (0.05, 0.08)):
-        joint.stiffness, joint.damping = [stiffness, 0.0, 0.0], [damping, 0.0, 0.0]
-
-
-def odd_motor(spec):
-    spec.actuators[0].gear = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    spec.actuators[0].gainprm[0] = 0.7
-
-
 def both_paths(model, config, duration, rule=SuccessRule(), controller_model=None):
     law, gains, nominal = compile_controller(config, (controller_model or model).params, model.torque_range)
     args = (model, law, gains, nominal, X0, steps_for(duration, 1e-3), 1e-3, rule, None, controller_model)
@@ -143,14 +135,14 @@ CASES = {
 @pytest.mark.parametrize("case", CASES)
 def test_the_compiled_loop_gives_the_python_programs_run_bit_for_bit(model, tmp_path, case):
     law, feedback, duration, edit = CASES[case]
-    plant = model if edit is None else variant_model(tmp_path, case.replace(" ", "_"), edit)
+    plant = model if edit is None else variant(edit, tmp_path / "variant.xml")
     assert_bit_for_bit(*both_paths(plant, ControllerConfig.for_law(law, feedback=feedback), duration))
 
 
 def test_the_compiled_loop_with_a_controller_model_and_mujocos_acceleration_stages(model, tmp_path, monkeypatch):
     """The controller's M and bias from its own MjData (a second pair of pointers), and qacc by
     MuJoCo's acceleration stages (the accelerate call in C)."""
-    controller = variant_model(tmp_path, "damped", springs_and_dampers)
+    controller = variant(springs_and_dampers, tmp_path / "damped.xml")
     config = ControllerConfig.for_law("pfl1")
     assert_bit_for_bit(*both_paths(model, config, 3.0, controller_model=controller))
     monkeypatch.setattr(cloop, "accelerations_from_terms", lambda mj: False)

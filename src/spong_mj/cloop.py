@@ -16,13 +16,13 @@ import numpy as np
 from spong_mj import analytic, controllers, disturb, metrics
 from spong_mj import native as native_code
 from spong_mj.controllers import Gains, Loop, Nominal
-from spong_mj.disturb import Disturbances
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
-from spong_mj.metrics import SuccessRule, Verdict
-from spong_mj.model import AcrobotModel
-from spong_mj.mjterms import BoundData, accelerations_from_terms, mujoco_accelerations
-from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
+from spong_mj.disturb import Disturbances
 from spong_mj.errors import InputError
+from spong_mj.metrics import SuccessRule, Verdict
+from spong_mj.mjterms import BoundData, accelerations_from_terms, mujoco_accelerations
+from spong_mj.model import AcrobotModel
+from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
 from spong_mj.scalar import C_FAULTS, C_PRELUDE, TRACE, NoCForm, c_function, external, leaves, scalar_program
 from spong_mj.xp import Vec
 

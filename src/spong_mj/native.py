@@ -90,7 +90,7 @@ def _compile(cc: str, source: str, path: str, include: str, libmujoco: str) -> N
         lib_folder = os.path.dirname(libmujoco)
         command = [cc, *FLAGS, "-I", include, c_file, "-o", built, f"-L{lib_folder}",
                    f"-l:{os.path.basename(libmujoco)}", f"-Wl,-rpath,{lib_folder}", "-lm"]
-        done = subprocess.run(command, capture_output=True, text=True)
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
         if done.returncode != 0:
             first = next((line for line in done.stderr.splitlines() if "error" in line), done.stderr.strip()[:200])
             raise NativeUnavailable(f"{os.path.basename(cc)} failed: {first or f'exit status {done.returncode}'}")
