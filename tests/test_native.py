@@ -6,12 +6,14 @@ import itertools
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
-from spong_mj import cloop, native
+from spong_mj import Gain, Law, cloop, native
 from spong_mj.controllers import ControllerConfig, compile_controller
 from spong_mj.errors import InputError
 from spong_mj.metrics import DIVERGED, SuccessRule
@@ -82,21 +84,36 @@ def test_c_functions_compute_the_python_programs_numbers_bit_for_bit():
         assert fault == 0 and all(same_number(w, g) for w, g in zip(python(a, b), got)), (a, b)
 
 
-def test_c_functions_fault_where_the_python_program_raises():
-    divide = c_callable(lambda a, b: a / b, 0.0, 0.0)
-    assert divide(1.0, 0.0)[1] == 1 and divide(1.0, -0.0)[1] == 1 and divide(1.0, 2.0) == ([0.5], 0)
-    modulo = c_callable(lambda a, b: a % b, 0.0, 0.0)
-    assert modulo(1.0, 0.0)[1] == 1 and modulo(-1.0, 3.0) == ([2.0], 0)
-    to_int = c_callable(lambda a: a.astype(np.int32) * 1.5, 0.0)
-    assert to_int(-2.7) == ([-3.0], 0) and to_int(math.nan)[1] == 2 and to_int(-math.inf)[1] == 4
-    python = {1: (scalar_program(lambda a, b: a / b, 0.0, 0.0), (1.0, 0.0)),
-              2: (scalar_program(lambda a: a.astype(np.int32), 0.0), (math.nan,)),
-              4: (scalar_program(lambda a: a.astype(np.int32), 0.0), (-math.inf,))}
-    assert set(python) == set(C_FAULTS)
-    for code, (error, message) in C_FAULTS.items():
-        program, args = python[code]
-        with pytest.raises(error, match=message):
-            program(*args)
+FAULTS = {  # name: (function, example, arguments where Python raises, the fault code)
+    "float / 0": (lambda a, b: a / b, (0.0, 0.0), (1.0, -0.0), 1),
+    "float % 0": (lambda a, b: a % b, (0.0, 0.0), (1.0, 0.0), 4),
+    "int / 0": (lambda a, b: a / b, (0, 0), (1, 0), 5),
+    "int % 0": (lambda a, b: a % b, (0, 0), (-3, 0), 6),
+    "int(nan)": (lambda a, b: a.astype(np.int32) + b, (0.0, 0), (math.nan, 1), 2),
+    "int(-inf)": (lambda a, b: a.astype(np.int32) + b, (0.0, 0), (-math.inf, 1), 3),
+    "the first of two": (lambda a, b: (a.astype(np.int32) * 2, 1.0 / b), (0.0, 0.0), (math.inf, 0.0), 3),
+}
+
+
+@pytest.mark.parametrize("name", FAULTS)
+def test_c_functions_fault_where_the_python_program_raises_and_as_it_raises(name):
+    fn, example, args, code = FAULTS[name]
+    error, message = C_FAULTS[code]
+    with pytest.raises(error, match=f"^{message}$"):
+        scalar_program(fn, *example)(*args)
+    assert c_callable(fn, *example)(*args)[1] == code
+    assert set(C_FAULTS) == {case[3] for case in FAULTS.values()}
+
+
+def test_c_functions_compute_python_ints_exactly():
+    """Python's int 0 has no sign (-0.0 in doubles: + 0.0 makes it +0.0); ints beyond 2**53 have no C form."""
+    fn = lambda a, k: (-(a > 1.0) * 1.5, (k * -1) * 1.0, (k % -4) * 1.0, a.astype(np.int32) * 1.0)  # noqa: E731
+    python, c = scalar_program(fn, 0.0, 0), c_callable(fn, 0.0, 0)
+    for a, k in [(0.5, 0), (-0.5, 4), (2.0, 8), (-2.5, -3)]:
+        got, fault = c(a, k)
+        assert fault == 0 and all(same_number(w, g) for w, g in zip(python(a, k), got)), (a, k)
+    with pytest.raises(NoCForm):
+        c_function(lambda k: (k + (2 ** 53 + 1)) * 1.0, 0, name="f", forms=[])
 
 
 def test_c_function_refuses_what_it_cannot_write_with_the_same_numbers():
@@ -107,9 +124,9 @@ def test_c_function_refuses_what_it_cannot_write_with_the_same_numbers():
         c_function(lambda a: plain(a)[..., 0] * 2.0, 0.0, name="f", forms=[])
 
 
-def both_paths(model, config, duration, rule=SuccessRule(), controller_model=None):
+def both_paths(model, config, duration, rule=SuccessRule(), controller_model=None, x0=X0):
     law, gains, nominal = compile_controller(config, (controller_model or model).params, model.torque_range)
-    args = (model, law, gains, nominal, X0, steps_for(duration, 1e-3), 1e-3, rule, None, controller_model)
+    args = (model, law, gains, nominal, x0, steps_for(duration, 1e-3), 1e-3, rule, None, controller_model)
     return cloop.simulate_mujoco(*args, native=True), cloop.simulate_mujoco(*args, native=False)
 
 
@@ -151,10 +168,49 @@ def test_the_compiled_loop_with_a_controller_model_and_mujocos_acceleration_stag
     assert compiled[5].endswith("qacc by MuJoCo's acceleration stages")
 
 
-def test_a_diverged_compiled_rollout_stops_where_the_python_one_does(model):
+@pytest.mark.parametrize("chunk", [50_000, 77])
+def test_a_diverged_compiled_rollout_stops_where_the_python_one_does(model, monkeypatch, chunk):
+    """Also where the C loop runs in calls of 77 steps (the divergence inside one of them)."""
+    monkeypatch.setattr(cloop, "_CHUNK", chunk)
     compiled, python = both_paths(model, ControllerConfig.for_law("pfl1"), 2.0, rule=SuccessRule(max_rate=2.0))
     assert int(compiled[4].status) == DIVERGED and np.isnan(compiled[0][-1]).all()
     assert_bit_for_bit(compiled, python)
+    short = both_paths(model, ControllerConfig.for_law("pfl1"), 0.5)
+    assert_bit_for_bit(*short)
+
+
+def test_a_run_into_nans_gives_the_same_nans(model):
+    """Which NaN an operation on two NaNs gives depends on its operands' order, which the C compiler
+    may swap: the loop's outputs hold NumPy's own NaN on either path."""
+    x0 = np.array([0.3, 0.2, 1e150, -1e150])
+    compiled, python = both_paths(model, ControllerConfig.for_law("pfl1"), 0.01, SuccessRule(max_rate=1e308), x0=x0)
+    assert np.isnan(compiled[0][1:]).all()
+    assert_bit_for_bit(compiled, python)
+
+
+def gain_in_a_python_branch(M, b, x, gains, nominal):
+    """A law that branches in Python on a gain: it traces with the gain as a constant only."""
+    return (gains.k if gains.k > 0 else -gains.k) * x[..., 1]
+
+
+PYTHON_BRANCH = Law(name="python_branch", title="a Python if on a gain", torque=gain_in_a_python_branch,
+                    gains=(Gain("k", 1.0, "gain [N m / rad]"),))
+
+
+def test_what_cannot_be_compiled_runs_the_python_programs_and_says_why(model, monkeypatch):
+    config = ControllerConfig.for_law("pfl1")
+    law, gains, nominal = compile_controller(config, model.params, model.torque_range)
+    args = (model, law, gains, nominal, X0, 100, 1e-3, SuccessRule())
+    monkeypatch.setattr(mujoco, "get_mjcb_control", lambda: print)
+    assert cloop.simulate_mujoco(*args)[5].endswith(
+        "(not compiled: a MuJoCo callback is set (mjcb_control); an error it raised could not stop the C loop)")
+    monkeypatch.undo()
+    single = nominal._replace(K=np.asarray(nominal.K, np.float32))
+    assert "(not compiled: the gains or the nominal model are not float64" in cloop.simulate_mujoco(
+        model, law, gains, single, *args[4:])[5]
+    branch = simulate(model, ControllerConfig(PYTHON_BRANCH, k=2.0), X0, 0.1).meta["path"]
+    assert branch.endswith("(not compiled: the law does not trace with its gains as parameters (TypeError:"
+                           " a traced number has no truth value: write the branch with xp.where))")
 
 
 def test_simulate_compiles_where_it_can_and_says_which_path_ran(model):
@@ -181,6 +237,36 @@ def test_without_a_working_compiler_the_python_programs_run_and_the_path_says_wh
         assert getattr(python, name).tobytes() == getattr(compiled, name).tobytes()
     with pytest.raises(InputError, match=f"cannot be compiled: {why}"):
         both_paths(model, config, 0.1)
+
+
+def test_a_library_that_does_not_load_is_compiled_again(tmp_path, monkeypatch):
+    """A damaged file in the cache (written by something else: the package writes whole files only)."""
+    monkeypatch.setenv(native.CACHE_ENV, str(tmp_path / "cache"))
+    compile_for_real, calls = native._compile, []
+
+    def damaged_first(cc, source, path, *args):
+        calls.append(path)
+        if len(calls) == 1:
+            Path(path).write_bytes(b"\x7fELF truncated")
+        else:
+            compile_for_real(cc, source, path, *args)
+
+    monkeypatch.setattr(native, "_compile", damaged_first)
+    source = f"int answer(void) {{ return 42; }} /* {tmp_path} */"
+    assert native.library(source).answer() == 42 and len(calls) == 2 and calls[0] == calls[1]
+
+
+def test_a_cache_folder_that_cannot_be_made_is_passed_by(model, tmp_path, monkeypatch):
+    config = ControllerConfig.for_law("pfl1")
+    want = simulate(model, config, X0, 0.5)
+    (tmp_path / "a_file").write_text("")
+    monkeypatch.setenv(native.CACHE_ENV, str(tmp_path / "a_file" / "cache"))  # below a file
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    monkeypatch.setattr(native, "_loaded", {})
+    (tmp_path / "tmp").mkdir()
+    elsewhere = simulate(model, config, X0, 0.5)
+    assert "compiled to C" in elsewhere.meta["path"] and elsewhere.x.tobytes() == want.x.tobytes()
+    assert len(list((tmp_path / "tmp").glob("spong_mj_native_*/*.so"))) == 1
 
 
 def test_a_compiled_loop_is_kept_in_the_cache_folder_and_loaded_from_it(model, tmp_path, monkeypatch):

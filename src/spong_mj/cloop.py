@@ -187,15 +187,25 @@ def simulate_mujoco(
         first = scalar_program(lambda x, tally, z: sample(x, mode, 0, tally, x, 0.0, z), x, tally, [0.0] * 5)
         first_sample = lambda x, tally: (*first(x, tally, drive[0][2:]), None)  # noqa: E731
 
-    compiled, why_not = None, None
-    if dist is None and native is not False:
+    def compiling():
+        """(compiled_loop's run, None), or (None, why not)."""
+        callbacks = python_callbacks()
+        if callbacks:
+            return None, f"a MuJoCo callback is set ({', '.join(callbacks)}); an error it raised could not stop the C loop"
+        if any(np.asarray(v).dtype.kind == "f" and np.asarray(v).dtype != np.float64
+               for v in jax.tree_util.tree_leaves((gains, nominal))):
+            return None, "the gains or the nominal model are not float64 (the Python programs compute in their type)"
         try:
-            compiled = compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,
-                                     ([[0.0] * 2] * 2, [0.0] * 2), as_numbers((gains, nominal)))
+            return compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,
+                                 ([[0.0] * 2] * 2, [0.0] * 2), as_numbers((gains, nominal))), None
         except (NoCForm, native_code.NativeUnavailable) as e:
-            if native:
-                raise InputError(f"native=True, but this loop cannot be compiled: {e}") from None
-            why_not = str(e)
+            return None, str(e)
+        except Exception as e:  # noqa: BLE001  a law that traces with its gains as constants only
+            return None, f"the law does not trace with its gains as parameters ({type(e).__name__}: {e})"
+
+    compiled, why_not = compiling() if dist is None and native is not False else (None, None)
+    if why_not and native:
+        raise InputError(f"native=True, but this loop cannot be compiled: {why_not}")
 
     def advance_in(mode):
         """step_and_sample with the mode of the step folded in (the laws' other branch dropped)."""
@@ -231,12 +241,13 @@ def simulate_mujoco(
     tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
     verdict = metrics.finish(tally, n_steps, dt, rule)
     path = loop_path(model, law.feedback, disturbances, compiled=compiled is not None, why_not=why_not)
-    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(np.asarray(v) for v in verdict)), path)
+    return (*sampled_arrays(samples, n_steps + 1), Verdict(*(canonical_nan(np.asarray(v)) for v in verdict)), path)
 
 
 def compiled_loop(step_and_sample_for, x, tally, plant, params):
-    """The undisturbed loop's steps 1..n in C, in one call: run(x, tau, mode, tally, plant, n_steps)
-    -> (the samples after sample 0, flat, as `simulate_mujoco` keeps them; the last tally).
+    """The undisturbed loop's steps 1..n in C, in calls of up to `_CHUNK` steps: run(x, tau, mode,
+    tally, plant, n_steps) -> (the samples after sample 0, flat, as `simulate_mujoco` keeps them;
+    the last tally).
 
     step_and_sample_for(*params): the loop's step_and_sample under params (the gains and the
     nominal model), traced with params as parameters, so that one compiled library serves every
@@ -256,9 +267,9 @@ def compiled_loop(step_and_sample_for, x, tally, plant, params):
     out_x = 3 + n_x  # each result: the sample (x, tau, mode, energy), x, mode, tau, tally, plant
     dispatch = " else ".join(f"if (s[{at_mode}] == {m}) *fault = advance_{m}(s, r, h);" for m in modes)
     driver = f"""
-long run_loop(long n_steps, double *s, double *samples, void *const *h, int *fault) {{
+long run_loop(long first, long last, double *s, double *samples, void *const *h, int *fault) {{
     double r[{out_x + n_x + 2 + n_tally + n_plant}];
-    for (long k = 1; k <= n_steps; k++) {{
+    for (long k = first; k <= last; k++) {{
         if (s[{diverged}] != 0.0) return k - 1;
         s[{at_k}] = (double)k;
         {dispatch}
@@ -269,7 +280,7 @@ long run_loop(long n_steps, double *s, double *samples, void *const *h, int *fau
         s[{n_x}] = r[{out_x + n_x + 1}];
         memcpy(s + {at_tally}, r + {out_x + n_x + 2}, {n_tally + n_plant} * sizeof(double));
     }}
-    return n_steps;
+    return last;
 }}
 """
     bodies = {form.name: form.body for form in forms}
@@ -277,7 +288,7 @@ long run_loop(long n_steps, double *s, double *samples, void *const *h, int *fau
                         *(f.text for f in functions), driver])
     run_loop = native_code.library(source).run_loop
     pointer = ctypes.POINTER(ctypes.c_double)
-    run_loop.argtypes = [ctypes.c_long, pointer, pointer, ctypes.POINTER(ctypes.c_void_p),
+    run_loop.argtypes = [ctypes.c_long, ctypes.c_long, pointer, pointer, ctypes.POINTER(ctypes.c_void_p),
                          ctypes.POINTER(ctypes.c_int)]
     run_loop.restype = ctypes.c_long
     handles = [obj for form in forms for obj in form.handles]
@@ -287,16 +298,23 @@ long run_loop(long n_steps, double *s, double *samples, void *const *h, int *fau
         state = np.array([*x, tau, 0, *leaves(tally), *leaves(plant), *flat_params, mode], dtype=float)
         samples = np.empty(out_x * n_steps)
         h = (ctypes.c_void_p * len(handles))(*(obj._address for obj in handles))
-        fault = ctypes.c_int(0)
-        done = run_loop(n_steps, state.ctypes.data_as(pointer), samples.ctypes.data_as(pointer), h,
-                        ctypes.byref(fault))
+        fault, done = ctypes.c_int(0), 0
+        while done < n_steps:  # in chunks, so that Python sees Ctrl-C between them
+            last = min(done + _CHUNK, n_steps)
+            done = run_loop(done + 1, last, state.ctypes.data_as(pointer), samples.ctypes.data_as(pointer), h,
+                            ctypes.byref(fault))
+            if done < last:
+                break
         if fault.value:
-            error, message = C_FAULTS[fault.value & -fault.value]
+            error, message = C_FAULTS[fault.value]
             raise error(f"{message} (the compiled MuJoCo C loop, step {done + 1})")
         values = iter(state[at_tally:at_tally + n_tally].tolist())
         return samples[:out_x * done], _filled(tally, values)
 
     return run
+
+
+_CHUNK = 50_000  # steps of one call of the compiled loop: about 0.3 s
 
 
 def _filled(example, values):
@@ -357,11 +375,22 @@ def as_numbers(tree):
     return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
 
 
+def python_callbacks() -> list[str]:
+    """The MuJoCo callbacks (mjcb_*) that are set, by name."""
+    return [name[4:] for name in dir(mujoco) if name.startswith("get_mjcb_") and getattr(mujoco, name)() is not None]
+
+
+def canonical_nan(a: np.ndarray) -> np.ndarray:
+    """a with each NaN as NumPy's own NaN: which NaN an operation on NaNs gives depends on the
+    order of its operands, which a C compiler may swap (the values are the same either way)."""
+    return np.where(np.isnan(a), np.nan, a) if a.dtype.kind == "f" else a
+
+
 def sampled_arrays(samples: list, n: int):
     """x (n, 4), tau, mode, energy (n,) from a loop's samples (x, tau, mode, energy of each, one
     after another); those missing after a divergence are NaN, in the last mode."""
     rows = np.full((n, 7), np.nan)
     got = np.reshape(samples, (-1, 7))
-    rows[:len(got)] = got
+    rows[:len(got)] = canonical_nan(got)
     rows[len(got):, 5] = got[-1, 5]
     return (np.ascontiguousarray(rows[:, :4]), rows[:, 4].copy(), rows[:, 5].astype(np.int32), rows[:, 6].copy())

@@ -126,42 +126,55 @@ _RESULT_KIND = {  # template -> the result's type from its operands' types
 
 
 # The operations in C, on doubles, with Python's numbers: a line is one operation on named values
-# (no precedence or order of evaluation to keep), / and % by zero and int() of nan or inf set
-# `fault` (`C_FAULTS`: Python raises there), % is Python's (the sign of the divisor), and sign, maximum and
-# minimum propagate NaN as the Python program does.  arctan has none: the program's is NumPy's,
-# whose last digit differs from the C library's.
+# (no precedence or order of evaluation to keep); an int result gets + 0.0, as Python's int 0 has no
+# sign; / and % by zero and int() of nan or inf record the first such fault (`C_FAULTS`: the error
+# Python raises there, by the operands' types); % is Python's (the sign of the divisor); sign,
+# maximum and minimum propagate NaN, and cos and sin of an infinity give NaN, as the Python program
+# does.  arctan has none: the program's is NumPy's, whose last digit differs from the C library's.
+# Ints are exact in doubles up to 2**53: a program of larger int constants has no C form.
 _C_TEMPLATES = {
-    "{} + {}": "{} + {}", "{} - {}": "{} - {}", "{} * {}": "{} * {}", "{} / {}": "DIV({}, {})",
-    "{} % {}": "MOD({}, {})", "-{}": "-{}", "abs({})": "fabs({})",
+    "{} + {}": "{} + {}", "{} - {}": "{} - {}", "{} * {}": "{} * {}", "{} / {}": "DIV({}, {}, {code})",
+    "{} % {}": "MOD({}, {}, {code})", "-{}": "-{}", "abs({})": "fabs({})",
     "{} & {}": "(double)((long long){} & (long long){})", "{} | {}": "(double)((long long){} | (long long){})",
     **{f"{{}} {op} {{}}": f"(double)({{}} {op} {{}})" for op in ("<", "<=", ">", ">=", "==", "!=")},
     "not {}": "(double)!{}", "bool({})": "(double)({} != 0.0)", "int({})": "INT({})", "float({})": "{}",
-    "cos({})": "cos({})", "sin({})": "sin({})", "sign({})": "py_sign({})", "isfinite({})": "(double)isfinite({})",
+    "cos({})": "py_cos({})", "sin({})": "py_sin({})", "sign({})": "py_sign({})",
+    "isfinite({})": "(double)isfinite({})",
     _MAXIMUM: "(({0} >= {1} || {0} != {0}) ? {0} : {1})", _MINIMUM: "(({0} <= {1} || {0} != {0}) ? {0} : {1})",
     _WHERE: "({0} != 0.0 ? {1} : {2})",
 }
 _NO_C_FORM = {"arctan": " (NumPy's arctan differs from the C library's in the last digit)"}
 C_PRELUDE = """#include <math.h>
-#define DIV(a, b) ((b) == 0.0 ? (fault |= 1, 0.0) : (a) / (b))
-#define MOD(a, b) ((b) == 0.0 ? (fault |= 1, 0.0) : py_mod(a, b))
-#define INT(a) (isfinite(a) ? trunc(a) : (fault |= isnan(a) ? 2 : 4, 0.0))
+#define FAULT(code) (fault = fault ? fault : (code))
+#define DIV(a, b, code) ((b) == 0.0 ? (FAULT(code), 0.0) : (a) / (b))
+#define MOD(a, b, code) ((b) == 0.0 ? (FAULT(code), 0.0) : py_mod(a, b))
+#define INT(a) (isfinite(a) ? trunc(a) : (FAULT(isnan(a) ? 2 : 3), 0.0))
 static double py_mod(double a, double b) {  /* CPython's float_rem */
     double m = fmod(a, b);
     if (m != 0.0) { if ((b < 0) != (m < 0)) m += b; } else m = copysign(0.0, b);
     return m;
 }
 static double py_sign(double a) { return isnan(a) ? a : (double)((a > 0) - (a < 0)); }
+static double py_cos(double a) { return isinf(a) ? NAN : cos(a); }
+static double py_sin(double a) { return isinf(a) ? NAN : sin(a); }
 """
 C_FAULTS = {1: (ZeroDivisionError, "float division by zero"),
             2: (ValueError, "cannot convert float NaN to integer"),
-            4: (OverflowError, "cannot convert float infinity to integer")}
+            3: (OverflowError, "cannot convert float infinity to integer"),
+            4: (ZeroDivisionError, "float modulo"),
+            5: (ZeroDivisionError, "division by zero"),
+            6: (ZeroDivisionError, "integer modulo by zero")}
+_FAULT_CODES = {("{} / {}", float): 1, ("{} / {}", int): 5, ("{} % {}", float): 4, ("{} % {}", int): 6}
 
 
-def _c_literal(value) -> str:
-    """A number as C text (a double), parenthesised where negative; a traced number's name."""
+def _c_literal(value) -> str | None:
+    """A number as C text (a double), parenthesised where negative; a traced number's name; None
+    for an int a double does not hold exactly."""
     if isinstance(value, Sym):
         return value.name
     _literal(value)  # a number, or TypeError
+    if _kind(value) is int and abs(int(value)) > 2 ** 53:
+        return None
     number = float(value)
     text = {"inf": "INFINITY", "-inf": "-INFINITY", "nan": "NAN"}.get(repr(number), repr(number))
     return f"({text})" if text.startswith("-") else text
@@ -171,9 +184,12 @@ def _c_expression(template: str, operands, kind) -> str | None:
     """The operation in C on doubles, or None where it has none (`_C_TEMPLATES`) or a number's
     type is not known."""
     c = _C_TEMPLATES.get(template)
-    if c is None or kind is None or any(_kind(a) is None for a in operands):
+    literals = [_c_literal(a) for a in operands]
+    if c is None or kind is None or None in literals or any(_kind(a) is None for a in operands):
         return None
-    return c.format(*map(_c_literal, operands))
+    exact = all(_kind(a) in (bool, int) for a in operands)
+    expression = c.format(*literals, code=_FAULT_CODES.get((template, int if exact else float)))
+    return f"{expression} + 0.0" if kind is int else expression
 
 
 def _constant(value, *equal_to) -> bool:
@@ -265,7 +281,8 @@ class _Program:
         function = f"f{len(self.functions)}"
         self.functions[function] = fn
         result = self.traced(result_example)
-        c = (c_form, [_c_literal(a) for a in leaves(args)], [leaf.name for leaf in leaves(result)])
+        args_c = [_c_literal(a) for a in leaves(args)]
+        c = None if None in args_c else (c_form, args_c, [leaf.name for leaf in leaves(result)])
         self.lines.append(_Line(_text(result), f"{function}({', '.join(map(_text, args))})", True, c))
         return result
 
@@ -305,16 +322,15 @@ class _Program:
                 "    int fault = 0;"]
         body += [f"    const double {leaf.name} = p[{i}];" for i, leaf in enumerate(leaves(params))]
         for line in self.needed(result):
-            if line.c is None:
+            if line.c is None or line.kept and line.c[0] is None:
                 function = re.match(r"(\w+)\(", line.expression)
-                what = function.group(1) if function else repr(line.expression)
-                raise NoCForm(f"{what} has no C form with the same numbers{_NO_C_FORM.get(what, '')}")
+                what = function.group(1) if function and not line.kept else repr(line.expression)
+                raise NoCForm(f"{'the external call ' * line.kept}{what} has no C form with the same numbers"
+                              f"{_NO_C_FORM.get(what, '')}")
             if not line.kept:
                 body.append(f"    const double {line.target} = {line.c};")
                 continue
             form, args, results = line.c
-            if form is None:
-                raise NoCForm(f"the external call {line.expression!r} has no C form")
             if not any(f is form for f in forms):
                 forms.append(form)
             slot = next(i for i, f in enumerate(forms) if f is form)
@@ -322,7 +338,10 @@ class _Program:
             body += ["    if (fault) return fault;", f"    double {out}[{max(len(results), 1)}];",
                      f"    {form.name}(h + {2 * slot}, (const double[]){{{', '.join(args) or '0.0'}}}, {out});"]
             body += [f"    const double {r} = {out}[{j}];" for j, r in enumerate(results)]
-        body += [f"    r[{i}] = {_c_literal(leaf)};" for i, leaf in enumerate(leaves(result))]
+        returned = [_c_literal(leaf) for leaf in leaves(result)]
+        if None in returned:
+            raise NoCForm("an int the function returns is beyond 2**53, which a double does not hold exactly")
+        body += [f"    r[{i}] = {text};" for i, text in enumerate(returned)]
         return "\n".join([*body, "    return fault;", "}"])
 
 
