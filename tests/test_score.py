@@ -124,6 +124,8 @@ def test_groups_compiled_at_once_in_threads_score_as_one_after_another():
         assert np.array_equal(threaded["criteria"][name]["level_success"], criterion["level_success"])
     with pytest.raises(InputError, match="compile_threads must be a whole number >= 1"):
         scoring.Scorer("energy", ("k1",), compile_threads=0, **options)
+    assert scoring.Scorer("energy", ("k1",), **options).compile_threads == 1  # the CPU's default
+    assert [scoring.default_compile_threads(p, 5) for p in ("cpu", "gpu")] == [1, 5]
 
 
 def scoring_cell_success(scores, i):

@@ -40,7 +40,7 @@ def flat_scores(scores: dict) -> dict[str, np.ndarray]:
 def score_map(config, *, score: str = "robustness", profile: str = "spong", criteria: Sequence[str] | None = None,
               seed: int = 0, torque_limit: float | None = None, checkpoint: str | Path | None = None,
               progress: Callable[[int, int], None] | None = None, log: Callable[[str], None] = print,
-              chunk_cells: int | None = None, compile_threads: int = 1):
+              chunk_cells: int | None = None, compile_threads: int | None = None):
     """The map (xarray.Dataset over the config's gain axes) of the leaderboard scores of every gain cell
     of a SweepConfig: data variables performance, robustness, swung_up, the five costs and
     share_<criterion>; attrs: the settings, the score asked for (`score`, what the heatmap shows).
