@@ -332,8 +332,8 @@ def check_run_memory(what: str, duration: float, dt: float) -> None:
 
 def announce_run(model, config, x0, duration: float, dt: float, engine: str = "mujoco") -> None:
     """On stderr, before a run of more than a few seconds: what runs and about how long it takes.
-    The MuJoCo C loop reports no progress of its own: it is timed here on 500 steps (after a few
-    steps that pay the one-time set-up)."""
+    The MuJoCo C loop reports no progress of its own: it is timed here on 10 and 1,010 steps (after a
+    few steps that pay the one-time set-up), which give its cost per rollout and per step."""
     import time
 
     from spong_mj.rollout import simulate
@@ -347,10 +347,13 @@ def announce_run(model, config, x0, duration: float, dt: float, engine: str = "m
         return
     simulate(model, config, x0, 10 * dt, dt)
     t0 = time.perf_counter()
-    simulate(model, config, x0, 500 * dt, dt)
-    eta = n * (time.perf_counter() - t0) / 500
+    simulate(model, config, x0, 10 * dt, dt)
+    t1 = time.perf_counter()
+    simulate(model, config, x0, 1010 * dt, dt)
+    per_step = max(time.perf_counter() - t1 - (t1 - t0), 0.0) / 1000
+    eta = (t1 - t0) + n * per_step
     finish = time.strftime("%H:%M:%S", time.localtime(time.time() + eta))
-    sys.stderr.write(f"simulating {duration:g} s ({n:,} RK4 steps) on MuJoCo C: about {eta:.0f} s,"
+    sys.stderr.write(f"simulating {duration:g} s ({n:,} RK4 steps) on MuJoCo C: about {eta:.2g} s,"
                      f" until {finish} ...\n")
 
 
