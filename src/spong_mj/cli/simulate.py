@@ -90,7 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_plant_set_arg(parser)
     add_disturbance_args(parser)
     parser.add_argument("--engine", choices=ENGINES, default="mujoco",
-                        help="mujoco: MuJoCo C, float64 (default); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
+                        help="mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (default; the"
+                             " summary names the path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
     add_compile_cache_args(parser)
     args = parser.parse_args(argv)
