@@ -15,17 +15,11 @@ import pytest
 
 from spong_mj import Gain, Law, cloop, native
 from spong_mj.controllers import ControllerConfig, compile_controller
+from spong_mj.cprogram import C_FAULTS, C_PRELUDE, NoCForm, c_function
 from spong_mj.errors import InputError
 from spong_mj.metrics import DIVERGED, SuccessRule
 from spong_mj.rollout import simulate, steps_for
-from spong_mj.scalar import (
-    C_FAULTS,
-    C_PRELUDE,
-    NoCForm,
-    c_function,
-    external,
-    scalar_program,
-)
+from spong_mj.scalar import external, scalar_program
 from spong_mj.xp import namespace
 
 sys.path.insert(0, str(Path(__file__).parent))

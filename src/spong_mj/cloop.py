@@ -17,13 +17,14 @@ from spong_mj import analytic, controllers, disturb, metrics
 from spong_mj import native as native_code
 from spong_mj.controllers import Gains, Loop, Nominal
 from spong_mj.coords import mujoco_to_paper, paper_to_mujoco
+from spong_mj.cprogram import C_FAULTS, C_PRELUDE, NoCForm, c_function
 from spong_mj.disturb import Disturbances
 from spong_mj.errors import InputError
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.mjterms import BoundData, accelerations_from_terms, mujoco_accelerations
 from spong_mj.model import AcrobotModel
 from spong_mj.rollout import STAGE_OFFSET, STAGE_WEIGHT
-from spong_mj.scalar import C_FAULTS, C_PRELUDE, TRACE, NoCForm, c_function, external, leaves, scalar_program
+from spong_mj.scalar import TRACE, external, leaves, scalar_program
 from spong_mj.xp import Vec
 
 
@@ -251,7 +252,7 @@ def compiled_loop(step_and_sample_for, x, tally, plant, params):
 
     step_and_sample_for(*params): the loop's step_and_sample under params (the gains and the
     nominal model), traced with params as parameters, so that one compiled library serves every
-    gain; one C function per supervisor mode (`spong_mj.scalar.c_function`, the same numbers as the
+    gain; one C function per supervisor mode (`spong_mj.cprogram.c_function`, the same numbers as the
     scalar programs), its MuJoCo calls made in C on the same mjData (`BoundData.c_forms`).  Raises
     NoCForm or NativeUnavailable where the loop cannot be written in C or compiled here.
     """
@@ -375,9 +376,12 @@ def as_numbers(tree):
     return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
 
 
+_CALLBACK_GETTERS = tuple(name for name in dir(mujoco) if name.startswith("get_mjcb_"))
+
+
 def python_callbacks() -> list[str]:
     """The MuJoCo callbacks (mjcb_*) that are set, by name."""
-    return [name[4:] for name in dir(mujoco) if name.startswith("get_mjcb_") and getattr(mujoco, name)() is not None]
+    return [name[4:] for name in _CALLBACK_GETTERS if getattr(mujoco, name)() is not None]
 
 
 def canonical_nan(a: np.ndarray) -> np.ndarray:

@@ -11,9 +11,10 @@ import mujoco
 import numpy as np
 
 from spong_mj.coords import paper_to_mujoco
+from spong_mj.cprogram import CForm
 from spong_mj.errors import InputError
 from spong_mj.model import AcrobotModel, constraint_elements, contacts_off, plain_motor
-from spong_mj.scalar import CForm, scalar_program
+from spong_mj.scalar import scalar_program
 from spong_mj.xp import namespace
 
 # paper_to_mujoco on four numbers, compiled to plain floats
@@ -75,7 +76,7 @@ class BoundData:
         self.read, self.forward, self.accelerate, self.step = read, forward, accelerate, step
 
     def c_forms(self):
-        """forward, accelerate and step in C (`spong_mj.scalar.CForm`s, named by what they read),
+        """forward, accelerate and step in C (`spong_mj.cprogram.CForm`s, named by what they read),
         on this model and data: the same MuJoCo calls, the same numbers written and read."""
         handles = (self.mj, self.data)
         reads = ["M[0]", "M[1]", "M[2]", "qfrc_bias[0]", "qfrc_bias[1]"]

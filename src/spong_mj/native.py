@@ -2,7 +2,7 @@
 kept in a user cache folder by the digest of what went into it, and loaded with ctypes.
 
 The MuJoCo C loop (`spong_mj.cloop`) writes its traced step programs in C
-(`spong_mj.scalar.c_function`) and runs a whole rollout in one call of such a library.
+(`spong_mj.cprogram.c_function`) and runs a whole rollout in one call of such a library.
 Floating point is compiled as written: no contraction into fused multiply-adds, no
 reassociation, and sin and cos not fused into sincos, so each operation gives the Python
 program's number.
