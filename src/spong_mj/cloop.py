@@ -28,6 +28,9 @@ from spong_mj.scalar import TRACE, external, leaves, scalar_program
 from spong_mj.xp import Vec
 
 
+TERMS_EXAMPLE = ([[0.0] * 2] * 2, [0.0] * 2)  # (M, h + phi) as the step programs take them
+
+
 def simulate_mujoco(
     model: AcrobotModel, law: Loop, gains: Gains, nominal: Nominal, x0: np.ndarray, n_steps: int, dt: float,
     rule: SuccessRule, disturbances: Disturbances | None = None, controller_model: AcrobotModel | None = None,
@@ -198,7 +201,7 @@ def simulate_mujoco(
             return None, "the gains or the nominal model are not float64 (the Python programs compute in their type)"
         try:
             return compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,
-                                 ([[0.0] * 2] * 2, [0.0] * 2), as_numbers((gains, nominal))), None
+                                 TERMS_EXAMPLE, as_numbers((gains, nominal))), None
         except (NoCForm, native_code.NativeUnavailable) as e:
             return None, str(e)
         except Exception as e:  # noqa: BLE001  a law that traces with its gains as constants only
@@ -214,7 +217,7 @@ def simulate_mujoco(
             return scalar_program(lambda x, tau, k, tally, ext, y_old, z: step_and_sample(
                 x, mode, tau, k, tally, ext, y_old, z), x, 0.0, 1, tally, [0.0] * 2, x, [0.0] * 5)
         return scalar_program(lambda x, tau, k, tally, plant: step_and_sample(x, mode, tau, k, tally, plant),
-                              x, 0.0, 1, tally, ([[0.0] * 2] * 2, [0.0] * 2))
+                              x, 0.0, 1, tally, TERMS_EXAMPLE)
 
     advance = {} if compiled else {m: advance_in(m) for m in (controllers.SWING, controllers.BALANCE)}
     saved = (mj.opt.timestep, mj.opt.integrator)
@@ -225,18 +228,20 @@ def simulate_mujoco(
         if compiled:
             more, tally = compiled(x, tau, mode, tally, plant, n_steps)
             samples = np.concatenate([samples, more])
-        states = [x]
-        delay = 0 if dist is None else spec.max_delay
-        for k in range(1, 0 if compiled else n_steps + 1):
-            if tally[DIVERGED]:
-                break
-            if dist is None:
-                sample, x, mode, tau, tally, plant = advance[mode](x, tau, k, tally, plant)
-            else:
-                y_old = states[max(k - delay, 0)] if delay else x
-                sample, x, mode, tau, tally = advance[mode](x, tau, k, tally, drive[k - 1][:2], y_old, drive[k][2:])
-                states.append(x)
-            samples += sample
+        else:
+            states = [x]
+            delay = 0 if dist is None else spec.max_delay
+            for k in range(1, n_steps + 1):
+                if tally[DIVERGED]:
+                    break
+                if dist is None:
+                    sample, x, mode, tau, tally, plant = advance[mode](x, tau, k, tally, plant)
+                else:
+                    y_old = states[max(k - delay, 0)] if delay else x
+                    sample, x, mode, tau, tally = advance[mode](x, tau, k, tally, drive[k - 1][:2], y_old,
+                                                                drive[k][2:])
+                    states.append(x)
+                samples += sample
     finally:
         mj.opt.timestep, mj.opt.integrator = saved
     tally = metrics.Tally(*(np.asarray(v, dtype=s.dtype) for v, s in zip(tally, start)))
