@@ -1,13 +1,14 @@
-"""XLA's CPU compiler options of `spong_mj.programs.MJX_CPU_COMPILER_OPTIONS` against its defaults, side by side.
+"""An XLA CPU compiler option (XLA's older LLVM IR emitters for fusions) against XLA's defaults, side by side.
 
     python bench/cpu_compiler_options.py [--rounds 2] [--out bench/results/cpu_compiler_options.json]
 
-Each round runs each map twice, once with the options given to every batch's compile and once with XLA's
+Each round runs each map twice, once with the option given to every XLA compile and once with XLA's
 defaults, alternating, each a fresh command with its own compilation cache kept across rounds (so round 1
 compiles and later rounds load): the default map (MJX, 667 cells x 20 s), a small analytic map and a small
-Sigma2 map on MJX.  (The commands give the options to the MJX engine's batches only: this shows why.) Prints each run's whole-command time and the map's own stepping time
-(`meta.timing.run_s`), and whether the two variants' arrays are identical. Figures are for the machine it
-runs on; nothing here is a test.
+Sigma2 map on MJX.  Prints each run's whole-command time and the map's own stepping time (`meta.timing.run_s`),
+and whether the two variants' arrays are identical.  The commands do not use the option: it stepped the MJX
+maps about 20 % faster and left the default map's arrays identical, but it changed the Sigma2 map's floats
+and the analytic map's peak torques.  Figures are for the machine it runs on; nothing here is a test.
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ MAPS = {
     "analytic map 32 x 32": ["--engine", "analytic", "--kp", "20:60:32", "--kd", "2:14:32"],
     "Sigma2 MJX map 8 x 8, 30 s": ["--controller", "pfl2", "--kp", "40:140:8", "--alpha", "0.3:0.8:8", "--duration", "30"],
 }
-# `python -m spong_mj.sweep` with every batch compiled with the options (argv[1] '1') or with none ('0')
-COMMAND = ("import sys, spong_mj.batch as b, spong_mj.programs as p; from spong_mj.cli import run; "
-           "from spong_mj.cli.sweep import main; use = sys.argv.pop(1) == '1'; compile_lowered = p.compile_lowered; "
-           "b.compile_lowered = p.compile_lowered = lambda lowered, options=None: compile_lowered(lowered, "
-           "p.MJX_CPU_COMPILER_OPTIONS if use else None); raise SystemExit(run('spong_mj.sweep', main, sys.argv[1:]))")
+OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+# `python -m spong_mj.sweep` with every XLA compile given OPTIONS (argv[1] '1') or XLA's defaults ('0')
+COMMAND = ("import sys, jax.stages as s; from spong_mj.cli import run; from spong_mj.cli.sweep import main; "
+           f"options = {OPTIONS!r} if sys.argv.pop(1) == '1' else {{}}; compile = s.Lowered.compile; "
+           "s.Lowered.compile = lambda self, compiler_options=None: compile(self, {**options, **(compiler_options or {})}); "
+           "raise SystemExit(run('spong_mj.sweep', main, sys.argv[1:]))")
 
 
 def run_map(variant: str, args: list[str], out: Path, cache: Path) -> float:
@@ -53,7 +55,6 @@ def same_arrays(a: Path, b: Path) -> bool:
 
 
 def main() -> int:
-    from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS
     from spong_mj.results import open_map
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -79,7 +80,7 @@ def main() -> int:
                 print(f"{'':28s} round {rnd}: the two maps' arrays identical: {same}", flush=True)
     if args.out:
         args.out.write_text(json.dumps({"machine": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-                                        "options": MJX_CPU_COMPILER_OPTIONS, "runs": rows}, indent=1) + "\n")
+                                        "options": OPTIONS, "runs": rows}, indent=1) + "\n")
     return 0
 
 

@@ -1,26 +1,23 @@
 #!/usr/bin/env bash
 # Whole-command latency of the large preset's maps on one GPU (issue 3/7), this code beside an older
 # commit in the same lease: the analytic map warm (its start-up: imports, CUDA, the PNG) and the MJX map
-# cold and warm; whether CUDA's start overlaps with imports on a thread (the GIL); the CPU compiler
-# options on this machine's jaxlib; and XLA GPU options on the MJX map's stepping (same arrays?).
+# cold and warm; whether CUDA's start overlaps with imports on a thread (the GIL); whether this jaxlib
+# knows the CPU option of bench/cpu_compiler_options.py; and XLA GPU options on the MJX map's stepping (same arrays?).
 # On the device machine, from the repository root, with .whl/ carried and the older code's src and
 # models in $BASE (e.g. `mkdir _base && git archive HEAD src models | tar -x -C _base`, untracked):
 #   BASE=_base bash bench/gpu_startup.sh
 set -uo pipefail
 source "$(dirname "$0")/gpu_setup.sh"
-echo "-- the CPU compiler options on this jaxlib"
-PYTHONPATH=/tmp/site:$ROOT/src python3 - <<'PY'
+echo "-- XLA's CPU option xla_cpu_use_fusion_emitters on this jaxlib (bench/cpu_compiler_options.py)"
+PYTHONPATH=/tmp/site python3 - <<'PY'
 import jax, jax.numpy as jnp
-from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS, compile_lowered
 cpu = jax.devices("cpu")[0]
 arg = jax.ShapeDtypeStruct((3,), jnp.float32, sharding=jax.sharding.SingleDeviceSharding(cpu))
-lowered = jax.jit(lambda x: jnp.sin(x) * 2).lower(arg)
 try:
-    lowered.compile(compiler_options=MJX_CPU_COMPILER_OPTIONS)
-    print("accepted:", MJX_CPU_COMPILER_OPTIONS)
+    jax.jit(lambda x: jnp.sin(x) * 2).lower(arg).compile(compiler_options={"xla_cpu_use_fusion_emitters": False})
+    print("accepted")
 except Exception as exc:
     print("refused:", type(exc).__name__, str(exc)[:200])
-print("compile_lowered:", compile_lowered(lowered, MJX_CPU_COMPILER_OPTIONS)(jnp.ones(3, jnp.float32)))
 PY
 echo "-- the analytic map (--preset large --engine analytic): the first run of each, then warm, alternating"
 LARGE="python3 -m spong_mj.sweep --preset large --engine analytic --no-progress --force"
@@ -49,9 +46,9 @@ timed mjx_base_cold base /tmp/cc-l-base $LARGE_MJX --out l_base.npz
 timed mjx_new_warm new /tmp/cc-l-new $LARGE_MJX --out l_new.npz
 timed mjx_base_warm base /tmp/cc-l-base $LARGE_MJX --out l_base.npz
 echo "-- XLA GPU options on the MJX map (each compiles anew)"
-WITH_OPTIONS='import json, sys, spong_mj.batch as b, spong_mj.programs as p; from spong_mj.cli import run
-from spong_mj.cli.sweep import main; opts, compile_lowered = json.loads(sys.argv.pop(1)), p.compile_lowered
-b.compile_lowered = p.compile_lowered = lambda lowered, options=None: compile_lowered(lowered, opts)
+WITH_OPTIONS='import json, sys, jax.stages as s; from spong_mj.cli import run; from spong_mj.cli.sweep import main
+options, compile = json.loads(sys.argv.pop(1)), s.Lowered.compile
+s.Lowered.compile = lambda self, compiler_options=None: compile(self, {**options, **(compiler_options or {})})
 raise SystemExit(run("spong_mj.sweep", main, sys.argv[1:]))'
 timed mjx_no_triton_gemm new /tmp/cc-l-opt1 python3 -c "$WITH_OPTIONS" '{"xla_gpu_enable_triton_gemm": false}' \
   --preset large --no-progress --force --out l_opt1.npz

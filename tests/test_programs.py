@@ -2,15 +2,13 @@
 
 import math
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import spong_mj.batch
 from spong_mj.batch import BatchRunner, CellSpec
 from spong_mj.controllers import ControllerConfig
-from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS, SUFFIX, Unkeyable, compile_lowered, fingerprint
+from spong_mj.programs import SUFFIX, Unkeyable, fingerprint
 
 X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)
 INPUTS = {"kp": np.array([20.0, 40.0, 60.0]), "kd": np.array([4.0, 8.0, 2.0])}
@@ -135,31 +133,3 @@ def test_fingerprints_tell_apart_what_can_change_a_program():
     from spong_mj import laws
 
     assert fingerprint(laws.pfl1_torque) == fingerprint(laws.pfl1_torque)
-
-
-def test_mjx_batches_on_the_cpu_compile_with_the_cpu_options_and_analytic_ones_with_xla_defaults(model, monkeypatch):
-    compiled = []
-    original = spong_mj.batch.compile_lowered
-
-    def recorded(lowered, options=None):
-        compiled.append(dict(options or {}))
-        return original(lowered, options)
-
-    monkeypatch.setattr(spong_mj.batch, "compile_lowered", recorded)
-    for engine in ("mjx", "analytic"):
-        BatchRunner(model, ControllerConfig("pfl1"), CellSpec(gains=("kp", "kd")), duration=0.005, x0=X0,
-                    engine=engine, programs=None).compile(3)
-    assert compiled == [MJX_CPU_COMPILER_OPTIONS, {}]
-    assert MJX_CPU_COMPILER_OPTIONS  # the options exist, and this XLA knows them:
-    lowered = jax.jit(lambda x: jnp.sin(x) * 3.0).lower(jnp.ones(4))
-    lowered.compile(compiler_options=MJX_CPU_COMPILER_OPTIONS)
-
-
-def test_an_option_this_xla_does_not_know_compiles_with_its_defaults_and_other_errors_are_raised():
-    lowered = jax.jit(lambda x: jnp.sin(x) * 3.0).lower(jnp.linspace(0.0, 1.0, 5))
-    expected = np.sin(np.linspace(0.0, 1.0, 5)) * 3.0
-    np.testing.assert_allclose(compile_lowered(lowered, {"xla_cpu_no_such_option": True})(jnp.linspace(0.0, 1.0, 5)),
-                               expected, rtol=1e-6)
-    np.testing.assert_allclose(compile_lowered(lowered)(jnp.linspace(0.0, 1.0, 5)), expected, rtol=1e-6)
-    with pytest.raises(Exception, match="xla_cpu_use_fusion_emitters"):
-        compile_lowered(lowered, {"xla_cpu_use_fusion_emitters": "not a bool"})
