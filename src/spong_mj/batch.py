@@ -29,7 +29,8 @@ from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.errors import InputError
-from spong_mj.programs import ProgramCache, default_folder, model_digest
+from spong_mj.programs import (MJX_CPU_COMPILER_OPTIONS, ProgramCache, compile_lowered, default_folder,
+                               model_digest)
 from spong_mj.params import PLANT_AXES, AcrobotParams, lumped_constants
 from spong_mj.rollout import (
     Plant,
@@ -139,6 +140,8 @@ class BatchRunner:
         self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)
         self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
                                     fused=config.law.supports("fused"))
+        mjx_on_cpu = engine == "mjx" and self.devices[0].platform == "cpu"
+        self.compiler_options = MJX_CPU_COMPILER_OPTIONS if mjx_on_cpu else {}
         self.costs = costs
         self.n_steps = steps_for(duration, dt)
         self.dt = dt
@@ -232,9 +235,10 @@ class BatchRunner:
                                               sharding=self._sharding)
                       for n in self.cells.names()}
             if self.programs is None:
-                self._compiled[padded], self.program = self._fn.lower(shapes).compile(), "traced"
+                compiled, self.program = compile_lowered(self._fn.lower(shapes), self.compiler_options), "traced"
             else:
-                self._compiled[padded], self.program = self.programs.compile(self._fn, shapes, self._program)
+                compiled, self.program = self.programs.compile(self._fn, shapes, self._program, self.compiler_options)
+            self._compiled[padded] = compiled
         return self._compiled[padded]
 
     def __call__(self, inputs: Mapping[str, np.ndarray], compiled=None) -> dict[str, np.ndarray]:
