@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Whole-command latency of the large preset's maps on one GPU (issue 3/7), this code beside an older
-# commit in the same lease: the analytic map warm (its start-up: imports, CUDA, the PNG) and the MJX map
+# commit in the same lease (with this code's ml_dtypes pin beside the machine's ml_dtypes): the analytic map warm (its start-up: imports, CUDA, the PNG) and the MJX map
 # cold and warm; whether CUDA's start overlaps with imports on a thread (the GIL); whether this jaxlib
 # knows the CPU option of bench/cpu_compiler_options.py; and XLA GPU options on the MJX map's stepping (same arrays?).
 # On the device machine, from the repository root, with .whl/ carried and the older code's src and
@@ -8,6 +8,14 @@
 #   BASE=_base bash bench/gpu_startup.sh
 set -uo pipefail
 source "$(dirname "$0")/gpu_setup.sh"
+echo "-- ml_dtypes: the machine's and this code's pin (pyproject.toml), and the time to import each"
+for path in /tmp/site /tmp/site-new:/tmp/site; do
+  PYTHONPATH=$path python3 -c "
+import time; t = time.perf_counter(); import numpy; t1 = time.perf_counter(); import ml_dtypes; t2 = time.perf_counter()
+import jax; t3 = time.perf_counter(); jax.numpy.ones(2).block_until_ready()
+print(f'ml_dtypes {ml_dtypes.__version__} (numpy {numpy.__version__}): import {t2 - t1:.2f} s, then jax {t3 - t2:.2f} s')"
+done
+python3 -c "import importlib.metadata as m; print('jax', m.version('jax'), [r for r in m.requires('jax') if 'ml' in r])"
 echo "-- XLA's CPU option xla_cpu_use_fusion_emitters on this jaxlib (bench/cpu_compiler_options.py)"
 PYTHONPATH=/tmp/site python3 - <<'PY'
 import jax, jax.numpy as jnp
@@ -66,10 +74,10 @@ for a, b in (("a_new", "a_base"), ("l_new", "l_base"), ("l_opt1", "l_base"), ("l
         print(f"{a} vs {b}: {type(exc).__name__}: {exc}")
 PY
 echo "-- where the warm analytic command goes"
-PYTHONPATH=/tmp/site:$ROOT/src SPONG_MJ_COMPILE_CACHE=/tmp/cc-a-new python3 -m cProfile -o /tmp/run/a.prof -m spong_mj.sweep \
+PYTHONPATH=/tmp/site-new:/tmp/site:$ROOT/src SPONG_MJ_COMPILE_CACHE=/tmp/cc-a-new python3 -m cProfile -o /tmp/run/a.prof -m spong_mj.sweep \
   --preset large --engine analytic --no-progress --force --out a_new.npz > /dev/null 2>&1
 python3 -c "import pstats; pstats.Stats('/tmp/run/a.prof').sort_stats('cumulative').print_stats(30)" | tail -n 38
-PYTHONPATH=/tmp/site:$ROOT/src SPONG_MJ_COMPILE_CACHE=/tmp/cc-a-new python3 -X importtime -m spong_mj.sweep --preset large \
+PYTHONPATH=/tmp/site-new:/tmp/site:$ROOT/src SPONG_MJ_COMPILE_CACHE=/tmp/cc-a-new python3 -X importtime -m spong_mj.sweep --preset large \
   --engine analytic --no-progress --force --out a_new.npz 2> /tmp/run/imp.txt > /dev/null
 sort -t'|' -k2 -n /tmp/run/imp.txt | tail -n 14
 (cd /tmp/run && tar -czf "$OUT/logs.tgz" ./*.log)
