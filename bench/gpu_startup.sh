@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Whole-command latency of the large preset's maps on one GPU (issue 3/7), this code beside an older
-# commit in the same lease (with this code's ml_dtypes pin beside the machine's ml_dtypes): the analytic map warm (its start-up: imports, CUDA, the PNG) and the MJX map
-# cold and warm; whether CUDA's start overlaps with imports on a thread (the GIL); whether this jaxlib
-# knows the CPU option of bench/cpu_compiler_options.py; and XLA GPU options on the MJX map's stepping (same arrays?).
+# Whole-command latency of the large preset's maps on one GPU (issue 3/7), this code (with its ml_dtypes
+# pin) beside an older commit (with the machine's ml_dtypes) in the same lease: the analytic map warm (its
+# start-up: imports, CUDA, the PNG) and the MJX map cold and warm; whether CUDA's start overlaps with
+# imports on a thread (the GIL); whether this jaxlib knows the CPU option of bench/cpu_compiler_options.py;
+# and XLA GPU options and --unroll 2 on the MJX map's stepping (same arrays?).
 # On the device machine, from the repository root, with .whl/ carried and the older code's src and
 # models in $BASE (e.g. `mkdir _base && git archive HEAD src models | tar -x -C _base`, untracked):
 #   BASE=_base bash bench/gpu_startup.sh
@@ -62,12 +63,13 @@ timed mjx_no_triton_gemm new /tmp/cc-l-opt1 python3 -c "$WITH_OPTIONS" '{"xla_gp
   --preset large --no-progress --force --out l_opt1.npz
 timed mjx_autotune0 new /tmp/cc-l-opt2 python3 -c "$WITH_OPTIONS" '{"xla_gpu_autotune_level": 0}' \
   --preset large --no-progress --force --out l_opt2.npz
-PYTHONPATH=/tmp/site:$ROOT/src python3 - <<'PY'
+timed mjx_unroll2 new /tmp/cc-l-unroll2 $LARGE_MJX --unroll 2 --out l_unroll2.npz
+PYTHONPATH=/tmp/site-new:/tmp/site:$ROOT/src python3 - <<'PY'
 import numpy as np, spong_mj as sm
 def same(a, b):
     x, y = sm.open_map(f"/tmp/run/{a}.npz"), sm.open_map(f"/tmp/run/{b}.npz")
     return all(np.array_equal(x[k].values, y[k].values, equal_nan=True) for k in x.data_vars)
-for a, b in (("a_new", "a_base"), ("l_new", "l_base"), ("l_opt1", "l_base"), ("l_opt2", "l_base")):
+for a, b in (("a_new", "a_base"), ("l_new", "l_base"), ("l_opt1", "l_base"), ("l_opt2", "l_base"), ("l_unroll2", "l_base")):
     try:
         print(f"{a} vs {b}: same arrays {same(a, b)}")
     except Exception as exc:
