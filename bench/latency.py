@@ -14,6 +14,7 @@ writes JSON.  Figures are for the machine it runs on; nothing here is a test.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import platform
@@ -24,6 +25,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).parent
+VERSIONS = ("numpy", "ml_dtypes", "jax", "jaxlib", "mujoco", "mujoco-mjx")  # as the commands import them
 COMMANDS = {
     "validate": ["-m", "spong_mj.validate"],
     "simulate (20 s Sigma1)": ["-m", "spong_mj.simulate", "--controller", "pfl1", "--kp", "40", "--kd", "8",
@@ -95,6 +97,7 @@ def main() -> None:
         print(f"the same closed loop in Drake: {json.dumps(drake)}")
     result = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                           "python": platform.python_version()},
+              "versions": {name: importlib.metadata.version(name) for name in VERSIONS},
               "commands": rows, "mujoco_c_rollout_s": loop, "drake_rollout": drake}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
