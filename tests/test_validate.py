@@ -63,3 +63,19 @@ def test_malformed_and_wrong_models(tmp_path):
         proc = subprocess.run([sys.executable, "-m", "spong_mj.validate", "--model", str(path)],
                               capture_output=True, text=True)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_repeated_dynamics_agreement_loads_mjxs_program_and_gives_the_same_numbers(model, tmp_path, monkeypatch):
+    import spong_mj.mjxmodel
+    from spong_mj.validate import dynamics_agreement, random_states
+
+    states = random_states(50, seed=3)
+    built = []
+    put_mjx = spong_mj.mjxmodel.put_mjx
+    monkeypatch.setattr(spong_mj.mjxmodel, "put_mjx", lambda *a, **k: built.append(1) or put_mjx(*a, **k))
+    first = dynamics_agreement(model, states, programs=tmp_path)
+    assert built == [1] and any(tmp_path.iterdir())  # traced once, the program saved
+    again = dynamics_agreement(model, states, programs=tmp_path)
+    assert built == [1]  # loaded: no MJX model built, nothing traced
+    assert again == first == dynamics_agreement(model, states, programs=None)
+    assert built == [1, 1] and first["mjx_mass_matrix_max_rel_error"] < 1e-12

@@ -29,8 +29,7 @@ from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.errors import InputError
-from spong_mj.programs import (MJX_CPU_COMPILER_OPTIONS, ProgramCache, compile_lowered, default_folder,
-                               model_digest)
+from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS, compile_lowered, model_digest, program_cache
 from spong_mj.params import PLANT_AXES, AcrobotParams, lumped_constants
 from spong_mj.rollout import (
     Plant,
@@ -169,8 +168,7 @@ class BatchRunner:
                              dtype=str(np.dtype(self.dtype)), rule=rule, noise_sigma=float(noise_sigma),
                              delay=int(delay), unroll=unroll, controller_params=controller_params, kernel=self.kernel,
                              disturbances=disturbances, disturbance=disturbance, costs=costs)
-        folder = default_folder() if programs is True else Path(programs) if programs else None
-        self.programs = None if folder is None else ProgramCache(folder)
+        self.programs = program_cache(programs)
         self.program = None  # how the last compile got its program: 'loaded', 'exported', 'traced'
         self._compiled: dict[int, object] = {}
 

@@ -182,6 +182,13 @@ def default_folder() -> Path | None:
     return Path(folder) / FOLDER if folder else None
 
 
+def program_cache(programs: str | Path | None | bool = True) -> ProgramCache | None:
+    """The ProgramCache that `programs` names: True for `default_folder()` (None when JAX's cache is
+    off), a folder, or None/False for none (trace every time)."""
+    folder = default_folder() if programs is True else Path(programs) if programs else None
+    return None if folder is None else ProgramCache(folder)
+
+
 @dataclasses.dataclass(frozen=True)
 class ProgramCache:
     """Exported programs in `folder`: `compile(fn, args, what, options)` compiles jitted `fn` for `args`

@@ -45,12 +45,16 @@ def relative_error(got: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return np.sqrt(((got - ref) ** 2).sum(axes)) / np.sqrt((ref**2).sum(axes))
 
 
-def dynamics_agreement(model: AcrobotModel, states: np.ndarray) -> dict[str, float]:
-    """Max relative error of M and h + phi: MuJoCo C vs analytic, and MJX (float64) vs MuJoCo C."""
+def dynamics_agreement(model: AcrobotModel, states: np.ndarray, programs=True) -> dict[str, float]:
+    """Max relative error of M and h + phi: MuJoCo C vs analytic, and MJX (float64) vs MuJoCo C.
+
+    programs: where MJX's batch keeps its exported program (`spong_mj.programs.program_cache`), so that a
+    repeated call loads it instead of building the MJX model and tracing MJX (about 2 s)."""
     import jax
     import jax.numpy as jnp
 
     from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
+    from spong_mj.programs import model_digest, program_cache
 
     c = model.params.lumped()
     data = model.make_data()
@@ -59,10 +63,19 @@ def dynamics_agreement(model: AcrobotModel, states: np.ndarray) -> dict[str, flo
     b_c = np.stack([b for _, b in mujoco_terms])
     if not jax.config.jax_enable_x64:
         raise RuntimeError("dynamics_agreement compares MJX in float64: enable jax_enable_x64 first")
-    mx = put_mjx(model)
-    dx = import_mjx().make_data(mx)
-    M_j, b_j = jax.jit(jax.vmap(lambda x: mjx_terms(mx, dx, x)))(jnp.asarray(states))
-    M_j, b_j = np.asarray(M_j), np.asarray(b_j)
+
+    @jax.jit
+    def mjx_batch(x):  # traced only where no saved program is loaded
+        mx = put_mjx(model)
+        dx = import_mjx().make_data(mx)
+        return jax.vmap(lambda s: mjx_terms(mx, dx, s))(x)
+
+    x = jnp.asarray(states)
+    cache = program_cache(programs)
+    if cache is not None:
+        mjx_batch, _ = cache.compile(mjx_batch, jax.ShapeDtypeStruct(x.shape, x.dtype),
+                                     ("validate.dynamics_agreement", model_digest(model.mj)))
+    M_j, b_j = (np.asarray(a) for a in mjx_batch(x))
     return {
         "mass_matrix_max_rel_error": float(relative_error(M_c, analytic.mass_matrix(c, states)).max()),
         "bias_max_rel_error": float(relative_error(b_c, analytic.bias(c, states)).max()),
