@@ -6,7 +6,7 @@
 # and XLA GPU options and --unroll 2 on the MJX map's stepping (same arrays?).
 # On the device machine, from the repository root, with .whl/ carried and the older code's src and
 # models in $BASE (e.g. `mkdir _base && git archive HEAD src models | tar -x -C _base`, untracked):
-#   BASE=_base bash bench/gpu_startup.sh
+#   BASE=_base bash bench/gpu_startup.sh        (QUICK=1: without the XLA GPU options and --unroll 2)
 set -uo pipefail
 source "$(dirname "$0")/gpu_setup.sh"
 echo "-- ml_dtypes: the machine's and this code's pin (pyproject.toml), and the time to import each"
@@ -54,6 +54,7 @@ timed mjx_new_cold new /tmp/cc-l-new $LARGE_MJX --out l_new.npz
 timed mjx_base_cold base /tmp/cc-l-base $LARGE_MJX --out l_base.npz
 timed mjx_new_warm new /tmp/cc-l-new $LARGE_MJX --out l_new.npz
 timed mjx_base_warm base /tmp/cc-l-base $LARGE_MJX --out l_base.npz
+if [ -z "${QUICK:-}" ]; then  # QUICK=1 leaves these out (about 90 s of device time)
 echo "-- XLA GPU options on the MJX map (each compiles anew)"
 WITH_OPTIONS='import json, sys, jax.stages as s; from spong_mj.cli import run; from spong_mj.cli.sweep import main
 options, compile = json.loads(sys.argv.pop(1)), s.Lowered.compile
@@ -64,6 +65,7 @@ timed mjx_no_triton_gemm new /tmp/cc-l-opt1 python3 -c "$WITH_OPTIONS" '{"xla_gp
 timed mjx_autotune0 new /tmp/cc-l-opt2 python3 -c "$WITH_OPTIONS" '{"xla_gpu_autotune_level": 0}' \
   --preset large --no-progress --force --out l_opt2.npz
 timed mjx_unroll2 new /tmp/cc-l-unroll2 $LARGE_MJX --unroll 2 --out l_unroll2.npz
+fi
 PYTHONPATH=/tmp/site-new:/tmp/site:$ROOT/src python3 - <<'PY'
 import numpy as np, spong_mj as sm
 def same(a, b):
