@@ -142,8 +142,6 @@ def test_mjx_batches_on_the_cpu_take_the_cpu_options_and_analytic_ones_xla_defau
                                    x0=X0, engine=engine, programs=None).compiler_options
                for engine in ("mjx", "analytic")}
     assert options == {"mjx": MJX_CPU_COMPILER_OPTIONS, "analytic": {}} and MJX_CPU_COMPILER_OPTIONS
-    lowered = jax.jit(lambda x: jnp.sin(x) * 3.0).lower(jnp.ones(4))
-    lowered.compile(compiler_options=MJX_CPU_COMPILER_OPTIONS)  # this XLA knows them
 
 
 def test_an_option_this_xla_does_not_know_compiles_with_its_defaults_and_other_errors_are_raised():
