@@ -36,7 +36,7 @@ CUSTOM_CALLS = ("__gpu$xla.gpu.triton",)
 # `bench/cpu_compiler_options.py`).  The default map's arrays are identical; a Sigma2 map's floats differ
 # in rounding (float64: by at most 4e-12 after 30 s; float32: by up to 1e-3 in final_error, peak torque
 # and energy, with the same verdicts), the standard issue 3/7 set for a fast path.  The analytic engine
-# keeps XLA's defaults: it ran about 10 % slower with these.  jaxlib 0.11.2 no longer knows the option
+# keeps XLA's defaults: it stepped 10-20 % slower with these.  jaxlib 0.11.2 no longer knows the option
 # (seen on the GPU machine), and compiles with its defaults (`compile_lowered`).
 MJX_CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 

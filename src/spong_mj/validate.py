@@ -72,10 +72,9 @@ def dynamics_agreement(model: AcrobotModel, states: np.ndarray, programs=True) -
 
     x = jnp.asarray(states)
     cache = program_cache(programs)
-    if cache is not None:
-        mjx_batch, _ = cache.compile(mjx_batch, jax.ShapeDtypeStruct(x.shape, x.dtype),
-                                     ("validate.dynamics_agreement", model_digest(model.mj)))
-    M_j, b_j = (np.asarray(a) for a in mjx_batch(x))
+    terms = mjx_batch if cache is None else cache.compile(
+        mjx_batch, jax.ShapeDtypeStruct(x.shape, x.dtype), ("validate.dynamics_agreement", model_digest(model.mj)))[0]
+    M_j, b_j = (np.asarray(a) for a in terms(x))
     return {
         "mass_matrix_max_rel_error": float(relative_error(M_c, analytic.mass_matrix(c, states)).max()),
         "bias_max_rel_error": float(relative_error(b_c, analytic.bias(c, states)).max()),
