@@ -176,19 +176,30 @@ def build_parser() -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from spong_mj.drawing import Drawer
+
+    # the heatmap's matplotlib is imported by a second process while this one imports JAX and runs the map
+    with Drawer(process=Drawer.useful()) as drawer:
+        return command(argv, drawer)
+
+
+def command(argv: Sequence[str] | None, drawer) -> int:
+    """The command line's work; drawer: the `spong_mj.drawing.Drawer` that draws the heatmap."""
     from spong_mj.mapconfig import PRESETS, SWEEP_LAWS
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    joins = any(getattr(args, k) is not None for k in ("coordinator", "num_processes", "process_id", "distributed"))
+    if args.compare or joins or any(getattr(args, k) is not None for k in SCORE_KEYS):
+        drawer.close()  # no heatmap (--compare, score maps), or one process of several: drawn in process 0 itself
     if args.show or args.compare:
         check_alone(parser, args)
     if args.show:
         from spong_mj.analysis import summary
-        from spong_mj.plots import plot_map
         from spong_mj.results import open_map
 
         ds = open_map(args.show)
-        png = plot_map(ds, Path(args.show).with_suffix(".png"))
+        png = drawer.plot_map(ds, Path(args.show).with_suffix(".png"))
         print(summary(ds))
         print(f"wrote {png}")
         return 0
@@ -243,7 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     join_processes(args)
     use_compile_cache(not args.no_compile_cache)
     return run_sweep(config, out, verify_n, progress=not run_values.get("no_progress"),
-                     force=bool(run_values.get("force")), argv=argv)
+                     force=bool(run_values.get("force")), argv=argv, drawer=drawer)
 
 
 DIST_KEYS = ("coordinator", "num_processes", "process_id", "distributed", "dist_timeout", "heartbeat_timeout",
@@ -300,13 +311,12 @@ def existing_map(out: Path, config, force: bool):
     return ds
 
 
-def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) -> int:
-    """Compute (or resume, or reuse) the map into `out`, verify cells, plot, print the summary."""
+def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv, drawer) -> int:
+    """Compute (or resume, or reuse) the map into `out`, verify cells, plot (by `drawer`), print the summary."""
     from tqdm import tqdm
 
     from spong_mj.analysis import summary, verify
     from spong_mj.gainmap import check_size, gain_map, map_size
-    from spong_mj.plots import plot_map
     from spong_mj.results import check_writable, save_map
 
     from spong_mj import distributed
@@ -350,7 +360,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
         print(f"verify: {report['agree']} of {report['n']} verdicts agree with MuJoCo C;"
               f" {report['disagree_on_boundary']} disagreement(s) next to the success boundary,"
               f" {report['disagree_off_boundary']} elsewhere")
-    written.append(plot_map(ds, out.with_suffix(".png")))
+    written.append(drawer.plot_map(ds, out.with_suffix(".png")))
     print(summary(ds))
     print(f"wrote {' and '.join(map(str, written))}")
     return 0
