@@ -27,6 +27,8 @@ def test_the_process_draws_what_plot_map_draws(ds, tmp_path, monkeypatch):
         assert pid is not None
         got = drawer.plot_map(ds, "there.png")  # relative to this process's folder
         assert drawer.pid == pid
+        own = os.getpriority(os.PRIO_PROCESS, 0)
+        assert os.getpriority(os.PRIO_PROCESS, pid) == min(19, own + 10)  # it yields the cores to this one
     assert got == Path("there.png")
     assert got.read_bytes() == plots.plot_map(ds, tmp_path / "here.png").read_bytes()
     assert drawer.pid is None

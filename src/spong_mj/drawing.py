@@ -140,7 +140,9 @@ def serve(requests, replies) -> None:
 
 
 def main() -> None:
-    """Serve stdin's requests, the replies on stdout (what the drawing prints goes to stderr)."""
+    """Serve stdin's requests, the replies on stdout (what the drawing prints goes to stderr), at a lower
+    priority: where cores are few, the asking process's own work goes first."""
+    os.nice(10)
     replies = sys.stdout.buffer
     sys.stdout = sys.stderr
     try:
