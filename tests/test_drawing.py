@@ -52,6 +52,11 @@ def test_a_dead_process_or_none_draws_here(ds, tmp_path):
         os.kill(drawer.pid, signal.SIGKILL)
         assert drawer.plot_map(ds, tmp_path / "after_death.png").read_bytes() == want
         assert drawer.pid is None
+    with Drawer() as drawer:  # what cannot be pickled is drawn here, and the process stays for the next
+        odd = ds.copy()
+        odd.attrs["not_picklable"] = lambda: None
+        assert drawer.plot_map(odd, tmp_path / "unpicklable.png").read_bytes() == want
+        assert drawer.pid is not None
     with Drawer(process=False) as drawer:
         assert drawer.pid is None
         assert drawer.plot_map(ds, tmp_path / "no_process.png").read_bytes() == want

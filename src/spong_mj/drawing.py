@@ -21,8 +21,17 @@ DRAWINGS = ("plot_map",)  # the functions of spong_mj.plots a Drawer runs
 _LENGTH = struct.Struct("<Q")
 
 
-def _send(stream, value) -> None:
-    data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+def _pickled(value) -> bytes | None:
+    """value pickled, or None where it cannot be (or its pickle cannot be read back)."""
+    try:
+        data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.loads(data)
+    except Exception:  # noqa: BLE001 - whatever pickling raises: the caller has a way without it
+        return None
+    return data
+
+
+def _send(stream, data: bytes) -> None:
     stream.write(_LENGTH.pack(len(data)) + data)
     stream.flush()
 
@@ -74,10 +83,11 @@ class Drawer:
         return self._draw("plot_map", ds, path)
 
     def _draw(self, name: str, *args):
-        if self._process is not None:
+        request = None if self._process is None else _pickled((os.getcwd(), name, args))
+        if request is not None:  # else: no process, or arguments that cannot be sent: drawn here
             self._drawing = True
             try:
-                _send(self._process.stdin, (os.getcwd(), name, args))
+                _send(self._process.stdin, request)
                 outcome, value = _receive(self._process.stdout)
             except (OSError, EOFError):  # the process died: draw here
                 self._drawing = False
@@ -95,7 +105,10 @@ class Drawer:
         process, self._process = self._process, None
         if process is None:
             return
-        process.stdin.close()  # every request was flushed: nothing is pending
+        try:
+            process.stdin.close()
+        except OSError:  # a request cut off when the process died: its unsent rest is dropped
+            pass
         if self._drawing:  # left while waiting (Ctrl-C): interrupted, the drawing removes its temporary file
             process.send_signal(signal.SIGINT)
             try:
@@ -132,11 +145,10 @@ def serve(requests, replies) -> None:
             reply = ("returned", getattr(plots, name)(*args))
         except Exception as exc:  # noqa: BLE001 - it is raised in the process that asked
             reply = ("raised", exc)
-        try:
-            pickle.dumps(reply)
-        except Exception:  # noqa: BLE001 - an exception that cannot be pickled: its text
-            reply = ("raised", RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}"))
-        _send(replies, reply)
+        data = _pickled(reply)
+        if data is None:  # an exception (or a value) that cannot be pickled: its text
+            data = _pickled(("raised", RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+        _send(replies, data)
 
 
 def main() -> None:
