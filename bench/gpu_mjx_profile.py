@@ -2,7 +2,7 @@
 short duration at several batch sizes (is a step's time set by the cells, or by the number of kernels?), then
 once under `jax.profiler` with the GPU's kernels summed by name (the trace's device events).
 
-    python bench/gpu_mjx_profile.py [--duration 0.5] [--cells 4096,16384,65536] [--top 25]
+    python bench/gpu_mjx_profile.py [--duration 0.5] [--cells 4096,16384,65536] [--top 25] [--no-profile] [--out F.npz]
 
 Figures are for the machine it runs on; nothing here is a test.  XLA_FLAGS set outside apply (the script
 prints them), so flag variants are separate runs of it.
@@ -67,6 +67,7 @@ def main() -> int:
     parser.add_argument("--cells", default="4096,16384,65536")
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--no-profile", action="store_true")
+    parser.add_argument("--out", help="save the last batch's outputs (.npz) to compare variants")
     args = parser.parse_args()
     import jax
 
@@ -80,6 +81,10 @@ def main() -> int:
         steps = runner.n_steps + 1
         print(f"{cells:6d} cells: set-up + compile {built:5.1f} s; {wall:.3f} s for {steps} steps: "
               f"{wall / steps * 1e6:7.1f} us a step, {cells * steps / wall:.3g} cell-steps/s", flush=True)
+    if args.out:
+        import numpy as np
+
+        np.savez(args.out, *[np.asarray(a) for a in compiled(inputs)])
     if args.no_profile:
         return 0
     with tempfile.TemporaryDirectory() as folder:
