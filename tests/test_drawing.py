@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -20,46 +21,78 @@ def ds():
     return open_map(REFERENCE)
 
 
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
 def test_the_process_draws_what_plot_map_draws(ds, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
     with Drawer() as drawer:
         pid = drawer.pid
         assert pid is not None
-        got = drawer.plot_map(ds, "there.png")  # relative to this process's folder
+        monkeypatch.chdir(tmp_path)  # after the start: a relative path means this process's folder now
+        got = drawer.plot_map(ds, "there.png")
         assert drawer.pid == pid
-        own = os.getpriority(os.PRIO_PROCESS, 0)
-        assert os.getpriority(os.PRIO_PROCESS, pid) == min(19, own + 10)  # it yields the cores to this one
     assert got == Path("there.png")
     assert got.read_bytes() == plots.plot_map(ds, tmp_path / "here.png").read_bytes()
-    assert drawer.pid is None
-    with pytest.raises(ProcessLookupError):  # closed: the process has ended
-        os.kill(pid, 0)
+    assert drawer.pid is None and gone(pid)  # closed: the process has ended
 
 
 def test_its_exceptions_are_raised_here(ds, tmp_path):
     broken = ds.drop_vars("captured")
     with pytest.raises(KeyError) as here:
         plots.plot_map(broken, tmp_path / "here.png")
-    with Drawer() as drawer, pytest.raises(KeyError) as there:
-        drawer.plot_map(broken, tmp_path / "there.png")
+    with Drawer() as drawer:
+        with pytest.raises(KeyError) as there:
+            drawer.plot_map(broken, tmp_path / "there.png")
+        assert drawer.pid is not None  # it answered, and stays for the next drawing
     assert str(there.value) == str(here.value)
+    assert any("raised in the drawing process" in note for note in there.value.__notes__)
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no file, not even a temporary one
 
 
-def test_a_dead_process_or_none_draws_here(ds, tmp_path):
+def test_a_dead_process_or_none_draws_here(ds, tmp_path, monkeypatch):
     want = plots.plot_map(ds, tmp_path / "want.png").read_bytes()
     with Drawer() as drawer:
         os.kill(drawer.pid, signal.SIGKILL)
         assert drawer.plot_map(ds, tmp_path / "after_death.png").read_bytes() == want
         assert drawer.pid is None
-    with Drawer() as drawer:  # what cannot be pickled is drawn here, and the process stays for the next
+    with Drawer() as drawer:  # what cannot be pickled here, or unpickled there, is drawn here
         odd = ds.copy()
         odd.attrs["not_picklable"] = lambda: None
         assert drawer.plot_map(odd, tmp_path / "unpicklable.png").read_bytes() == want
+        only_here = types.ModuleType("spong_mj_test_only_here")
+        only_here.Mark = type("Mark", (), {"__module__": only_here.__name__})
+        monkeypatch.setitem(sys.modules, only_here.__name__, only_here)
+        odd.attrs["not_picklable"] = only_here.Mark()
+        assert drawer.plot_map(odd, tmp_path / "unreadable_there.png").read_bytes() == want
         assert drawer.pid is not None
     with Drawer(process=False) as drawer:
         assert drawer.pid is None
         assert drawer.plot_map(ds, tmp_path / "no_process.png").read_bytes() == want
+
+
+def test_an_interrupted_drawing_ends_the_process_and_leaves_no_file(ds, tmp_path, monkeypatch):
+    def interrupt(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        with Drawer() as drawer:
+            drawer.plot_map(ds, tmp_path / "first.png")  # it is ready: the next drawing starts at once
+            pid = drawer.pid
+            signal.setitimer(signal.ITIMER_REAL, 0.05)  # well before the drawing (0.25 s or more) is done
+            with pytest.raises(KeyboardInterrupt):
+                drawer.plot_map(ds, tmp_path / "second.png")
+            assert drawer.pid is None and gone(pid)
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["first.png"]
+            assert drawer.plot_map(ds, tmp_path / "third.png") == tmp_path / "third.png"  # not the stale reply
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def test_the_sweep_command_leaves_matplotlib_to_the_drawer(tmp_path):

@@ -2,9 +2,9 @@
 works: a command's figure then costs its drawing, not also the import (0.45 s of the warm
 `sweep --preset large --engine analytic` on one H100).
 
-`main` (also `python -m spong_mj.drawing`) is that process: it imports `spong_mj.plots` (matplotlib, xarray
-for the maps it is sent, JAX for the laws' documented gains), then reads requests (length-prefixed
-pickles) on stdin and writes each reply on stdout until stdin closes.
+The second process (`main`) imports `spong_mj.plots` (matplotlib, xarray for the maps it is sent, JAX
+for the laws' documented gains), then reads requests (length-prefixed pickles) on stdin and writes each
+reply on its own copy of stdout until stdin closes.
 """
 
 from __future__ import annotations
@@ -15,20 +15,31 @@ import signal
 import struct
 import subprocess
 import sys
+import traceback
 from pathlib import Path
 
-DRAWINGS = ("plot_map",)  # the functions of spong_mj.plots a Drawer runs
 _LENGTH = struct.Struct("<Q")
+# the second process's start: Ctrl-C is the asking process's (it ends this one with SIGTERM, which unwinds:
+# matplotlib's font-cache lock and a half-written PNG are removed); this process's module path; quiet if
+# anything fails there (the asking process then draws itself)
+_START = """import signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+try:
+    sys.path[:] = sys.argv[1:]
+    from spong_mj.drawing import main
+    main()
+except Exception:
+    sys.exit(1)
+"""
 
 
 def _pickled(value) -> bytes | None:
-    """value pickled, or None where it cannot be (or its pickle cannot be read back)."""
+    """value pickled, or None where it cannot be."""
     try:
-        data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-        pickle.loads(data)
+        return pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception:  # noqa: BLE001 - whatever pickling raises: the caller has a way without it
         return None
-    return data
 
 
 def _send(stream, data: bytes) -> None:
@@ -36,8 +47,8 @@ def _send(stream, data: bytes) -> None:
     stream.flush()
 
 
-def _receive(stream):
-    """The next value, or EOFError when the stream ends (or ends within a value)."""
+def _receive(stream) -> bytes:
+    """The next message, or EOFError when the stream ends (or ends within a message)."""
     head = stream.read(_LENGTH.size)
     if len(head) < _LENGTH.size:
         raise EOFError
@@ -45,30 +56,35 @@ def _receive(stream):
     data = stream.read(size)
     if len(data) < size:
         raise EOFError
-    return pickle.loads(data)
+    return data
 
 
 class Drawer:
     """A Python process, started here, that imports `spong_mj.plots` (matplotlib) at once and then
-    waits; `plot_map(ds, path)` draws there exactly what `spong_mj.plots.plot_map` draws here (the same
-    file), returning its path or raising its exception.  Where the process cannot start or has died,
-    the drawing is done in this process.  `close()` (or leaving a `with` block) ends the process.
+    waits; `plot_map(ds, path)` draws there what `spong_mj.plots.plot_map` draws here (the same file,
+    given matplotlib's default settings: this process's rcParams are not sent), returning its path or
+    raising its exception (the other process's traceback in a note).  Where the process cannot start,
+    has died, or cannot be sent the arguments or send the outcome, the drawing is done in this process.
+    `close()` (or leaving a `with` block) ends the process; an exception while waiting for a drawing
+    (Ctrl-C) ends it too, the drawing unwound.
 
     process=False: no process, every drawing in this one.  `Drawer.useful()`: whether a process saves
     time, i.e. matplotlib is not imported in this one yet.
     """
 
     def __init__(self, process: bool = True):
-        self._process, self._drawing = None, False
-        if not process:
+        self._process, self._idle = None, False  # idle: it has answered and waits for the next request
+        if not process or not sys.executable:
             return
-        # this process's module path, so that it imports the same spong_mj and plots
-        start = "import sys; sys.path[:] = sys.argv[1:]; from spong_mj.drawing import main; main()"
+        here = str(Path(__file__).resolve().parent.parent)  # found last, if nothing before it has spong_mj
+        path = [p for p in sys.path if isinstance(p, str)] + [here]
         try:
-            self._process = subprocess.Popen([sys.executable, "-c", start, *sys.path], stdin=subprocess.PIPE,
-                                             stdout=subprocess.PIPE, start_new_session=True)  # Ctrl-C: this one's
-        except OSError:
-            self._process = None
+            self._process = subprocess.Popen(
+                [sys.executable, *(f"-W{w}" for w in sys.warnoptions), "-c", _START, *path],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                start_new_session=True)  # the terminal's signals are this process's; Linux schedules it apart
+        except (OSError, ValueError):
+            pass
 
     @property
     def pid(self) -> int | None:
@@ -83,20 +99,31 @@ class Drawer:
         return self._draw("plot_map", ds, path)
 
     def _draw(self, name: str, *args):
-        request = None if self._process is None else _pickled((os.getcwd(), name, args))
-        if request is not None:  # else: no process, or arguments that cannot be sent: drawn here
-            self._drawing = True
+        try:
+            request = None if self._process is None else _pickled((os.getcwd(), name, args))
+        except OSError:  # no working folder any more: relative paths cannot be sent
+            request = None
+        if request is not None:
             try:
+                self._idle = False
                 _send(self._process.stdin, request)
-                outcome, value = _receive(self._process.stdout)
-            except (OSError, EOFError):  # the process died: draw here
-                self._drawing = False
+                reply = _receive(self._process.stdout)
+                self._idle = True
+            except (OSError, EOFError):  # the process died: drawn here
                 self.close()
+            except BaseException:  # Ctrl-C while it draws: its reply would answer the next request
+                self.close()
+                raise
             else:
-                self._drawing = False
+                try:
+                    outcome, value = pickle.loads(reply)
+                except Exception:  # noqa: BLE001 - e.g. an exception that cannot be rebuilt here
+                    outcome, value = "unsendable", None
                 if outcome == "raised":
                     raise value
-                return value
+                if outcome == "returned":
+                    return value
+                # 'unsendable': the request or the outcome could not be pickled: drawn here
         from spong_mj import plots
 
         return getattr(plots, name)(*args)
@@ -106,18 +133,21 @@ class Drawer:
         if process is None:
             return
         try:
-            process.stdin.close()
-        except OSError:  # a request cut off when the process died: its unsent rest is dropped
-            pass
-        if self._drawing:  # left while waiting (Ctrl-C): interrupted, the drawing removes its temporary file
-            process.send_signal(signal.SIGINT)
             try:
-                process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
+                process.stdin.close()
+            except OSError:  # a request cut off when the process died: its unsent rest is dropped
                 pass
-        process.kill()  # idle, or still importing: nothing of its own to finish
-        process.wait()
-        process.stdout.close()
+            if self._idle:  # nothing of its own to finish: no need to wait for Python's shutdown
+                process.kill()
+            else:  # SIGTERM: it exits, unwinding whatever it was importing or drawing
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+        finally:
+            process.wait()
+            process.stdout.close()
 
     def __enter__(self) -> "Drawer":
         return self
@@ -127,41 +157,37 @@ class Drawer:
 
 
 def serve(requests, replies) -> None:
-    """Answer (folder, name, args) requests, each run in that working folder, with ('returned', value) or
-    ('raised', exception) until the requests end."""
+    """Answer (folder, name, args) requests, each run in that working folder, with ('returned', value),
+    ('raised', exception) or ('unsendable', None) until the requests end."""
     import xarray  # noqa: F401 - what unpickling the maps needs, imported before they come
 
     from spong_mj import plots
 
     while True:
         try:
-            folder, name, args = _receive(requests)
+            message = _receive(requests)
         except EOFError:
             return
         try:
+            folder, name, args = pickle.loads(message)
+        except Exception:  # noqa: BLE001 - e.g. a class of the asking process's __main__
+            _send(replies, _pickled(("unsendable", None)))
+            continue
+        try:
             os.chdir(folder)  # relative paths mean what they mean to the asking process
-            if name not in DRAWINGS:
-                raise ValueError(f"spong_mj.drawing: {name!r} is not one of {', '.join(DRAWINGS)}")
             reply = ("returned", getattr(plots, name)(*args))
         except Exception as exc:  # noqa: BLE001 - it is raised in the process that asked
+            exc.add_note("".join(["raised in the drawing process:\n", *traceback.format_exception(exc)]))
             reply = ("raised", exc)
-        data = _pickled(reply)
-        if data is None:  # an exception (or a value) that cannot be pickled: its text
-            data = _pickled(("raised", RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
-        _send(replies, data)
+        _send(replies, _pickled(reply) or _pickled(("unsendable", None)))
 
 
 def main() -> None:
-    """Serve stdin's requests, the replies on stdout (what the drawing prints goes to stderr), at a lower
-    priority: where cores are few, the asking process's own work goes first."""
-    os.nice(10)
-    replies = sys.stdout.buffer
+    """Serve stdin's requests, the replies on a copy of stdout (the drawing's own output goes to stderr)."""
+    replies = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
     sys.stdout = sys.stderr
     try:
         serve(sys.stdin.buffer, replies)
-    except KeyboardInterrupt:  # sent by Drawer.close while drawing: the asking process has gone on
+    except BrokenPipeError:  # the asking process has gone
         pass
-
-
-if __name__ == "__main__":
-    main()
