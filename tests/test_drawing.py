@@ -95,6 +95,22 @@ def test_an_interrupted_drawing_ends_the_process_and_leaves_no_file(ds, tmp_path
         signal.signal(signal.SIGALRM, previous)
 
 
+def test_help_starts_no_process(monkeypatch, capsys):
+    from spong_mj.cli import sweep
+
+    started, init = [], Drawer.__init__
+
+    def record(self, process=True):
+        started.append(process)
+        init(self, False)
+
+    monkeypatch.setattr(Drawer, "__init__", record)
+    monkeypatch.setattr(Drawer, "useful", staticmethod(lambda: True))
+    with pytest.raises(SystemExit) as done:
+        sweep.main(["--help"])
+    assert done.value.code == 0 and "usage:" in capsys.readouterr().out and started == [False]
+
+
 def test_the_sweep_command_leaves_matplotlib_to_the_drawer(tmp_path):
     tiny = ["--kp", "20:44:2", "--kd", "5:11:2", "--duration", "1", "--window", "0.5", "--engine", "analytic"]
     proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "spong_mj.sweep", *tiny, "--no-progress",

@@ -179,7 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.drawing import Drawer
 
     # the heatmap's matplotlib is imported by a second process while this one imports JAX and runs the map
-    with Drawer(process=Drawer.useful()) as drawer:
+    helping = any(a in ("-h", "--help") for a in (sys.argv[1:] if argv is None else argv))
+    with Drawer(process=Drawer.useful() and not helping) as drawer:
         return command(argv, drawer)
 
 
