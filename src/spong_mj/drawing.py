@@ -96,11 +96,8 @@ class Drawer:
         return "matplotlib.figure" not in sys.modules
 
     def plot_map(self, ds, path: str | Path) -> Path:
-        return self._draw("plot_map", ds, path)
-
-    def _draw(self, name: str, *args):
         try:
-            request = None if self._process is None else _pickled((os.getcwd(), name, args))
+            request = None if self._process is None else _pickled((os.getcwd(), ds, path))
         except OSError:  # no working folder any more: relative paths cannot be sent
             request = None
         if request is not None:
@@ -124,9 +121,9 @@ class Drawer:
                 if outcome == "returned":
                     return value
                 # 'unsendable': the request or the outcome could not be pickled: drawn here
-        from spong_mj import plots
+        from spong_mj.plots import plot_map
 
-        return getattr(plots, name)(*args)
+        return plot_map(ds, path)
 
     def close(self) -> None:
         process, self._process = self._process, None
@@ -157,11 +154,11 @@ class Drawer:
 
 
 def serve(requests, replies) -> None:
-    """Answer (folder, name, args) requests, each run in that working folder, with ('returned', value),
-    ('raised', exception) or ('unsendable', None) until the requests end."""
+    """Answer (folder, map, path) requests, each drawn by `spong_mj.plots.plot_map` in that working folder,
+    with ('returned', path), ('raised', exception) or ('unsendable', None) until the requests end."""
     import xarray  # noqa: F401 - what unpickling the maps needs, imported before they come
 
-    from spong_mj import plots
+    from spong_mj.plots import plot_map
 
     while True:
         try:
@@ -169,13 +166,13 @@ def serve(requests, replies) -> None:
         except EOFError:
             return
         try:
-            folder, name, args = pickle.loads(message)
+            folder, ds, path = pickle.loads(message)
         except Exception:  # noqa: BLE001 - e.g. a class of the asking process's __main__
             _send(replies, _pickled(("unsendable", None)))
             continue
         try:
             os.chdir(folder)  # relative paths mean what they mean to the asking process
-            reply = ("returned", getattr(plots, name)(*args))
+            reply = ("returned", plot_map(ds, path))
         except Exception as exc:  # noqa: BLE001 - it is raised in the process that asked
             exc.add_note("".join(["raised in the drawing process:\n", *traceback.format_exception(exc)]))
             reply = ("raised", exc)

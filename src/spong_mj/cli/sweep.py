@@ -190,9 +190,6 @@ def command(argv: Sequence[str] | None, drawer) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    joins = any(getattr(args, k) is not None for k in ("coordinator", "num_processes", "process_id", "distributed"))
-    if args.compare or joins or any(getattr(args, k) is not None for k in SCORE_KEYS):
-        drawer.close()  # no heatmap (--compare, score maps), or one process of several: drawn in process 0 itself
     if args.show or args.compare:
         check_alone(parser, args)
     if args.show:
@@ -207,6 +204,7 @@ def command(argv: Sequence[str] | None, drawer) -> int:
     if args.compare:
         from spong_mj.analysis import compare
 
+        drawer.close()  # no heatmap
         print(compare(*args.compare))
         return 0
     file_values = load_toml(args.config) if args.config else {}
@@ -250,6 +248,7 @@ def command(argv: Sequence[str] | None, drawer) -> int:
     if args.score or any(getattr(args, k) is not None for k in SCORE_KEYS):
         from spong_mj.cli.score import run_score_map
 
+        drawer.close()  # score maps draw no heatmap
         return run_score_map(args, cli, config, Path(out), verify_n, progress=not run_values.get("no_progress"),
                              force=bool(run_values.get("force")))
     join_processes(args)
@@ -324,6 +323,8 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv, 
 
     index, n_processes = distributed.process()
     lead = index == 0
+    if not lead:
+        drawer.close()  # process 0 draws the heatmap
     out = check_writable(out, (".npz", ".nc"))
     ds = existing_map(out, config, force)
     progress = progress and lead
