@@ -2,7 +2,9 @@
 # The warm `--preset large --engine analytic` command on one GPU (issue 3/7's <= 3 s target), this code
 # beside older code in $BASE, alternating in the same lease: whole-command wall times, the heatmap PNGs and
 # map arrays of both compared, and each command's own imports (-X importtime; this code draws the heatmap
-# in a second process, `spong_mj.drawing`, so its command should import no matplotlib).
+# in a second process, `spong_mj.drawing`, so its command should import no matplotlib; and with the
+# LQR's Riccati solution kept beside the exported programs, `spong_mj.lqr.riccati_solution`, a warm
+# command on a GPU should import no scipy.linalg: no CPU program's LAPACK to load).
 # On the device machine, from the repository root, with .whl/ carried and the older code's src and
 # models in $BASE (e.g. `mkdir _base && git archive HEAD src models | tar -x -C _base`, untracked):
 #   BASE=_base bash bench/gpu_drawer.sh        (ROUNDS=N warm rounds, default 5)
@@ -37,7 +39,7 @@ PY
 for code in new base; do
   path=/tmp/site-new:/tmp/site:$ROOT/src; [ $code = base ] && path=/tmp/site:$BASE/src
   PYTHONPATH=$path SPONG_MJ_COMPILE_CACHE=/tmp/cc-$code python3 -X importtime ${LARGE#python3 } --out a_$code.npz 2> imp_$code.txt > /dev/null
-  echo "-- $code code: its own imports, the largest (cumulative us); matplotlib modules: $(grep -c '| *matplotlib' imp_$code.txt)"
+  echo "-- $code code: its own imports, the largest (cumulative us); matplotlib modules: $(grep -c '| *matplotlib' imp_$code.txt), scipy.linalg modules: $(grep -c '| *scipy.linalg' imp_$code.txt)"
   sort -t'|' -k2 -n imp_$code.txt | tail -n 8
 done
 echo "-- new code under cProfile: the drawing's share"

@@ -189,7 +189,8 @@ print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
 
 def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
     """A repeated command loads its traced program (`spong_mj.programs`) and its compiled program from
-    JAX's persistent cache (counted by JAX's own monitoring events, recorded in meta['timing'])."""
+    JAX's persistent cache (counted by JAX's own monitoring events, recorded in meta['timing']), and the
+    LQR's Riccati solution from beside them."""
     env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
     env.pop("JAX_ENABLE_X64", None)
     counts = []
@@ -203,10 +204,35 @@ def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
         counts.append((timing["compile_cache"], timing["program"]))
     # the second run neither traces (the exported program is loaded) nor compiles (XLA's cache)
     assert counts == [({"hits": 0, "misses": 1}, "exported"), ({"hits": 1, "misses": 0}, "loaded")]
+    assert len(list((tmp_path / "cache" / "spong_mj-programs" / "riccati").glob("*.npy"))) == 1
+    first, second = sm.open_map(tmp_path / "m0.npz"), sm.open_map(tmp_path / "m1.npz")
+    for name in first.data_vars:
+        np.testing.assert_array_equal(second[name].values, first[name].values)
     off = subprocess.run([sys.executable, "-m", "spong_mj.sweep", "--kp", "20:44:2", "--kd", "5:11:2", "--duration",
                           "1", "--window", "0.5", "--engine", "analytic", "--no-progress", "--no-compile-cache",
                           "--out", str(tmp_path / "off.npz")], capture_output=True, text=True, env=env)
     assert off.returncode == 0 and sm.open_map(tmp_path / "off.npz").attrs["timing"]["compile_cache"]["hits"] == 0
+
+
+def test_a_repeated_simulate_reads_the_riccati_solution_and_imports_no_scipy(tmp_path):
+    """`simulate` on MuJoCo C starts no JAX backend, so with the LQR's Riccati solution kept (the compile
+    cache's folder) a repeated command imports no scipy.linalg (0.1-0.3 s) and gives the same trajectory.
+    (A map on the CPU imports it all the same: jax.export loads LAPACK from scipy for CPU programs.)"""
+    env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
+    env.pop("JAX_ENABLE_X64", None)
+    imports = []
+    for i in range(2):
+        proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "spong_mj.simulate", "--kp", "40", "--kd",
+                               "8", "--duration", "2", "--out", str(tmp_path / f"t{i}.npz")],
+                              capture_output=True, text=True, env=env)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        imports.append({line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines()
+                        if line.startswith("import time:")})
+    assert "mujoco" in imports[1] and "jax" in imports[1]  # the log is the command's imports
+    assert ["scipy.linalg" in names for names in imports] == [True, False]
+    first, second = (np.load(tmp_path / f"t{i}.npz") for i in range(2))
+    for name in ("t", "q1", "q2", "dq1", "dq2", "tau", "mode"):
+        np.testing.assert_array_equal(second[name], first[name])
 
 
 def test_user_law_in_the_robustness_ranking(tmp_path, capsys):

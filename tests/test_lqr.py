@@ -1,5 +1,10 @@
 import control
+import jax
 import numpy as np
+import pytest
+import scipy.linalg
+
+from spong_mj import lqr
 
 from spong_mj.lqr import PAPER_A, PAPER_B, PAPER_K, balance_design, linearize_analytic, linearize_mujoco, lqr_design
 
@@ -42,3 +47,48 @@ def test_table1_differs_from_printed_matrices_by_about_one_to_two_percent(params
     assert 0.005 < rel.max() < 0.02
     K = balance_design(params).K
     assert 0.01 < np.abs(K / PAPER_K - 1).max() < 0.03
+
+
+def test_riccati_solutions_are_kept_and_read_back(params, tmp_path, monkeypatch):
+    """Where the commands' cache is on, a design's Riccati solution is kept and read back bit for bit;
+    a file that cannot be read, another Q, or a folder that cannot be written mean solving again."""
+    fresh = balance_design(params)
+    monkeypatch.setattr(lqr, "riccati_folder", lambda: tmp_path / "riccati")
+    first = balance_design(params)
+    (kept,) = (tmp_path / "riccati").glob("*.npy")
+
+    solver = scipy.linalg.solve_continuous_are
+
+    def solve(*args):
+        solve.calls += 1
+        return solver(*args)
+
+    solve.calls = 0
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", solve)
+    again = balance_design(params)
+    assert solve.calls == 0  # read back
+    for d in (first, again):
+        for name in ("K", "S", "poles"):
+            np.testing.assert_array_equal(getattr(d, name), getattr(fresh, name))
+    for broken in (b"not an array", kept.read_bytes()[:100], b""):
+        kept.write_bytes(broken)
+        np.testing.assert_array_equal(balance_design(params).S, fresh.S)
+    assert solve.calls == 3 and np.array_equal(np.load(kept), fresh.S)  # and written again whole
+    other = balance_design(params, Q=np.diag([2.0, 1.0, 1.0, 1.0]))
+    assert solve.calls == 4 and len(list((tmp_path / "riccati").glob("*.npy"))) == 2
+    assert not np.array_equal(other.S, fresh.S)
+    (tmp_path / "file").write_text("")
+    monkeypatch.setattr(lqr, "riccati_folder", lambda: tmp_path / "file" / "riccati")
+    np.testing.assert_array_equal(balance_design(params).S, fresh.S)
+
+
+@pytest.mark.parametrize("cache", ["", "folder"])
+def test_riccati_folder_is_beside_the_exported_programs(tmp_path, cache):
+    from spong_mj.programs import default_folder
+
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path) if cache else None)
+        assert lqr.riccati_folder() == (default_folder() / "riccati" if cache else None)
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)

@@ -2,17 +2,23 @@
 
 State x = (q1 - pi/2, q2, dq1, dq2), input u = tau, x' = A x + B u.  A and B come
 (a) from the analytic model of eqs. (1)-(2) in closed form and (b) from MuJoCo by
-finite differences of its own RK4 step (mj_step), converted to continuous time.  The LQR (u = -K x) solves the Riccati equation with scipy.
+finite differences of its own RK4 step (mj_step), converted to continuous time.  The LQR (u = -K x) solves the Riccati equation with scipy
+(`riccati_solution`: kept on disk where the commands' compilation cache is on, so that a repeated command
+need not import scipy.linalg, 0.1-0.3 s of its start-up).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import io
 import math
+import platform
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
-import scipy.linalg
 
 from spong_mj import analytic
 from spong_mj.coords import UPRIGHT, paper_to_mujoco
@@ -82,6 +88,8 @@ def linearize_mujoco(model: AcrobotModel, dt: float = 1e-3, eps: float = 1e-6) -
     aug = np.zeros((5, 5))
     aug[:4, :] = jac
     aug[4, 4] = 1.0
+    import scipy.linalg
+
     log = np.real(scipy.linalg.logm(aug)) / dt
     return log[:4, :4], log[:4, 4] / model.torque_per_ctrl
 
@@ -115,11 +123,62 @@ def lqr_design(A: np.ndarray, B: np.ndarray, Q=None, R: float = 1.0) -> LQRDesig
     Q = np.eye(4) if Q is None else np.asarray(Q, dtype=float)
     B = np.asarray(B, dtype=float).reshape(4, 1)
     R_ = np.array([[float(R)]])
-    S = scipy.linalg.solve_continuous_are(A, B, Q, R_)
+    S = riccati_solution(A, B, Q, R_)
     K = np.linalg.solve(R_, B.T @ S)
     poles = np.linalg.eigvals(np.asarray(A) - B @ K)
     return LQRDesign(A=np.asarray(A), B=B.reshape(4), Q=Q, R=float(R), K=K.reshape(4), S=np.asarray(S),
                      poles=poles)
+
+
+def riccati_solution(A, B, Q, R) -> np.ndarray:
+    """S of the algebraic Riccati equation A'S + SA - S B R^-1 B'S + Q = 0, as scipy's
+    `solve_continuous_are` gives it.  Where `riccati_folder()` is set, S is kept there under the digest
+    of A, B, Q, R (their bytes and shapes), scipy's and NumPy's versions and the machine's architecture,
+    and read back on a repeated design instead of solving again (which imports scipy.linalg)."""
+    import importlib.metadata
+
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (A, B, Q, R)]
+    folder = riccati_folder()
+    path = None
+    if folder is not None:
+        h = hashlib.sha256(" ".join([f"scipy {importlib.metadata.version('scipy')}", f"numpy {np.__version__}",
+                                     platform.machine()]).encode())
+        for a in arrays:
+            h.update(repr(a.shape).encode() + a.tobytes())
+        path = folder / f"{h.hexdigest()}.npy"
+        try:
+            S = np.load(io.BytesIO(path.read_bytes()), allow_pickle=False)
+        except (OSError, ValueError, EOFError):  # missing or unreadable: solved (and written) again
+            S = None
+        if S is not None and S.shape == (arrays[0].shape[0],) * 2 and S.dtype == float and np.isfinite(S).all():
+            return S
+    import scipy.linalg
+
+    S = scipy.linalg.solve_continuous_are(*arrays)
+    if path is not None:
+        from spong_mj.results import atomic_path
+
+        buffer = io.BytesIO()
+        np.save(buffer, S, allow_pickle=False)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(path) as tmp:
+                tmp.write_bytes(buffer.getvalue())
+        except OSError:  # a folder that cannot be written: solved every time
+            pass
+    return S
+
+
+def riccati_folder() -> Path | None:
+    """Where `riccati_solution` keeps its solutions: `riccati` beside the exported programs
+    (`spong_mj.programs.default_folder`, i.e. inside JAX's compilation cache, which the commands turn on);
+    None while JAX is not imported (nothing can have turned its cache on) or its cache is off."""
+    if "jax" not in sys.modules:
+        return None
+    from spong_mj.programs import default_folder
+
+    folder = default_folder()
+    return None if folder is None else folder / "riccati"
 
 
 def balance_design(params: AcrobotParams, Q=None, R: float = 1.0) -> LQRDesign:
