@@ -170,6 +170,29 @@ def test_a_store_resumes_only_on_the_same_device_layout(tmp_path):
     assert proc.returncode == 0 and "resuming: " in proc.stdout, proc.stderr
 
 
+def test_commands_freeze_the_objects_left_at_exit_once():
+    """run() registers gc.freeze as an atexit handler, once however often it runs: the other handlers
+    still run, and Python's final collections skip the objects left (`use_quick_exit`)."""
+    script = """
+import atexit, gc, sys
+freeze = gc.freeze
+def counted():
+    print("gc.freeze at exit", flush=True)
+    freeze()
+gc.freeze = counted  # what use_quick_exit registers, counted
+atexit.register(lambda: print("frozen at the end:", gc.get_freeze_count() > 0, flush=True))
+from spong_mj.cli import run
+code = run("prog", lambda argv: print("main ran", flush=True) or 3)
+run("prog", lambda argv: 0)
+atexit.register(lambda: print("a later handler ran; frozen yet:", gc.get_freeze_count() > 0, flush=True))
+sys.exit(code)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stdout.splitlines() == ["main ran", "a later handler ran; frozen yet: False", "gc.freeze at exit",
+                                        "frozen at the end: True"]
+
+
 def test_commands_take_gpu_memory_on_demand_unless_told():
     from spong_mj.cli import use_memory_on_demand
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
+import gc
 import math
 import os
 import sys
@@ -62,11 +64,24 @@ def use_memory_on_demand(environ=os.environ) -> None:
     environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
+def use_quick_exit() -> None:
+    """At exit, leave the objects still alive to the operating system: `gc.freeze()` in an atexit handler,
+    so that Python's last garbage collections, while it finalizes, need not traverse them (after a map on the
+    2-core CPU, 0.3-0.45 s of the command between its last line and its end, 0.03-0.05 s with this; most of
+    it traversing JAX's objects).  The other atexit handlers still run, and objects freed by reference
+    counting are still freed; only objects in reference cycles at exit are not collected, and Python does not
+    promise their finalizers then anyway (the commands close their files and processes themselves)."""
+    atexit.unregister(gc.freeze)  # once, however often run() is called
+    atexit.register(gc.freeze)
+
+
 def run(prog: str, main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
     """Run a CLI main (the entry point's set-up: CPU devices, see use_host_devices; GPU memory on
-    demand, use_memory_on_demand): InputError -> 'prog: error: ...' and exit 2; Ctrl-C -> exit 130."""
+    demand, use_memory_on_demand; a quick exit, use_quick_exit): InputError -> 'prog: error: ...' and
+    exit 2; Ctrl-C -> exit 130."""
     use_host_devices()
     use_memory_on_demand()
+    use_quick_exit()
     try:
         return int(main(argv) or 0)
     except InputError as exc:
