@@ -7,13 +7,16 @@
 set -uo pipefail
 source "$(dirname "$0")/gpu_setup.sh"
 LARGE="python3 -m spong_mj.sweep --preset large --no-progress --force"
+rm -f /tmp/run/m_*.npz
 for i in $(seq "${ROUNDS:-2}"); do
+  rm -rf /tmp/cm-new$i /tmp/cm-base$i  # cold: empty caches, also when the script runs again
   timed cold_new$i new /tmp/cm-new$i $LARGE --out m_new$i.npz
   timed cold_base$i base /tmp/cm-base$i $LARGE --out m_base$i.npz
 done
 PYTHONPATH=/tmp/site-new:/tmp/site:$ROOT/src python3 - <<'PY'
 import glob, numpy as np, spong_mj as sm
 maps = sorted(glob.glob("/tmp/run/m_*.npz"))
+print(f"{len(maps)} maps written (two a round)")
 ref = sm.open_map(maps[0])
 for path in maps[1:]:
     ds = sm.open_map(path)

@@ -204,7 +204,7 @@ def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
         counts.append((timing["compile_cache"], timing["program"]))
     # the second run neither traces (the exported program is loaded) nor compiles (XLA's cache)
     assert counts == [({"hits": 0, "misses": 1}, "exported"), ({"hits": 1, "misses": 0}, "loaded")]
-    assert len(list((tmp_path / "cache" / "spong_mj-programs" / "riccati").glob("*.npy"))) == 1
+    assert len(list((tmp_path / "cache" / "spong_mj-programs" / "riccati").glob("*.f8"))) == 1
     first, second = sm.open_map(tmp_path / "m0.npz"), sm.open_map(tmp_path / "m1.npz")
     for name in first.data_vars:
         np.testing.assert_array_equal(second[name].values, first[name].values)

@@ -51,12 +51,12 @@ def test_table1_differs_from_printed_matrices_by_about_one_to_two_percent(params
 
 def test_riccati_solutions_are_kept_and_read_back(params, tmp_path, monkeypatch):
     """Where the commands' cache is on, a design's Riccati solution is kept and read back bit for bit;
-    a file that cannot be read, another Q, or a folder that cannot be written mean solving again."""
+    a file that is not a whole finite S, another Q, or a folder that cannot be written mean solving again."""
+    monkeypatch.setattr(lqr, "riccati_folder", lambda: None)
     fresh = balance_design(params)
     monkeypatch.setattr(lqr, "riccati_folder", lambda: tmp_path / "riccati")
     first = balance_design(params)
-    (kept,) = (tmp_path / "riccati").glob("*.npy")
-
+    (kept,) = (tmp_path / "riccati").glob("*.f8")
     solver = scipy.linalg.solve_continuous_are
 
     def solve(*args):
@@ -70,25 +70,27 @@ def test_riccati_solutions_are_kept_and_read_back(params, tmp_path, monkeypatch)
     for d in (first, again):
         for name in ("K", "S", "poles"):
             np.testing.assert_array_equal(getattr(d, name), getattr(fresh, name))
-    for broken in (b"not an array", kept.read_bytes()[:100], b""):
-        kept.write_bytes(broken)
+    broken = [b"", kept.read_bytes()[:100], kept.read_bytes() + b"\0" * 8, np.eye(3).tobytes(),
+              np.full((4, 4), np.nan).tobytes(), np.eye(4, dtype=np.int64).tobytes()[:64]]
+    for data in broken:
+        kept.write_bytes(data)
         np.testing.assert_array_equal(balance_design(params).S, fresh.S)
-    assert solve.calls == 3 and np.array_equal(np.load(kept), fresh.S)  # and written again whole
+    assert solve.calls == len(broken) and kept.read_bytes() == fresh.S.tobytes()  # and written again whole
     other = balance_design(params, Q=np.diag([2.0, 1.0, 1.0, 1.0]))
-    assert solve.calls == 4 and len(list((tmp_path / "riccati").glob("*.npy"))) == 2
+    assert solve.calls == len(broken) + 1 and len(list((tmp_path / "riccati").glob("*.f8"))) == 2
     assert not np.array_equal(other.S, fresh.S)
     (tmp_path / "file").write_text("")
     monkeypatch.setattr(lqr, "riccati_folder", lambda: tmp_path / "file" / "riccati")
     np.testing.assert_array_equal(balance_design(params).S, fresh.S)
+    assert solve.calls == len(broken) + 2
 
 
 @pytest.mark.parametrize("cache", ["", "folder"])
 def test_riccati_folder_is_beside_the_exported_programs(tmp_path, cache):
-    from spong_mj.programs import default_folder
-
     before = jax.config.jax_compilation_cache_dir
     try:
         jax.config.update("jax_compilation_cache_dir", str(tmp_path) if cache else None)
-        assert lqr.riccati_folder() == (default_folder() / "riccati" if cache else None)
+        assert lqr.riccati_folder() == (tmp_path / "spong_mj-programs" / "riccati" if cache else None)
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
+

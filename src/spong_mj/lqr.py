@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import math
 import platform
-import sys
 from pathlib import Path
 
 import mujoco
@@ -131,39 +129,43 @@ def lqr_design(A: np.ndarray, B: np.ndarray, Q=None, R: float = 1.0) -> LQRDesig
 
 
 def riccati_solution(A, B, Q, R) -> np.ndarray:
-    """S of the algebraic Riccati equation A'S + SA - S B R^-1 B'S + Q = 0, as scipy's
-    `solve_continuous_are` gives it.  Where `riccati_folder()` is set, S is kept there under the digest
-    of A, B, Q, R (their bytes and shapes), scipy's and NumPy's versions and the machine's architecture,
-    and read back on a repeated design instead of solving again (which imports scipy.linalg)."""
-    import importlib.metadata
+    """S of the algebraic Riccati equation A'S + SA - S B R^-1 B'S + Q = 0 (real matrices), as scipy's
+    `solve_continuous_are(A, B, Q, R)` gives it.  Where `riccati_folder()` is not None, S is kept there
+    (its float64 bytes) under the digest of the call, A, B, Q, R (bytes and shapes), scipy's and NumPy's
+    versions and the machine's architecture, and read back on a repeated design instead of solving again
+    (which imports scipy.linalg).  Not in the key: the BLAS/LAPACK build and the CPU's kernels, so a folder
+    shared by other machines of the same architecture may hold their S, which can differ in the last bits
+    (as their exported programs can: `spong_mj.programs`)."""
+    from spong_mj.programs import package_version
 
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (A, B, Q, R)]
+    n = arrays[0].shape[0]
     folder = riccati_folder()
     path = None
     if folder is not None:
-        h = hashlib.sha256(" ".join([f"scipy {importlib.metadata.version('scipy')}", f"numpy {np.__version__}",
+        h = hashlib.sha256(" ".join(["scipy.linalg.solve_continuous_are(A, B, Q, R) float64 bytes v1",
+                                     f"scipy {package_version('scipy')}", f"numpy {np.__version__}",
                                      platform.machine()]).encode())
         for a in arrays:
             h.update(repr(a.shape).encode() + a.tobytes())
-        path = folder / f"{h.hexdigest()}.npy"
+        path = folder / f"{h.hexdigest()}.f8"
         try:
-            S = np.load(io.BytesIO(path.read_bytes()), allow_pickle=False)
-        except (OSError, ValueError, EOFError):  # missing or unreadable: solved (and written) again
-            S = None
-        if S is not None and S.shape == (arrays[0].shape[0],) * 2 and S.dtype == float and np.isfinite(S).all():
-            return S
+            data = path.read_bytes()
+        except OSError:  # not solved here yet (or unreadable): solved and written
+            data = b""
+        if len(data) == 8 * n * n:  # anything else (a damaged file) is solved and written again
+            S = np.frombuffer(data, dtype="<f8").reshape(n, n).astype(float)
+            if np.isfinite(S).all():
+                return S
     import scipy.linalg
 
     S = scipy.linalg.solve_continuous_are(*arrays)
     if path is not None:
         from spong_mj.results import atomic_path
 
-        buffer = io.BytesIO()
-        np.save(buffer, S, allow_pickle=False)
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(path) as tmp:
-                tmp.write_bytes(buffer.getvalue())
+                tmp.write_bytes(np.ascontiguousarray(S, dtype="<f8").tobytes())
         except OSError:  # a folder that cannot be written: solved every time
             pass
     return S
@@ -171,10 +173,8 @@ def riccati_solution(A, B, Q, R) -> np.ndarray:
 
 def riccati_folder() -> Path | None:
     """Where `riccati_solution` keeps its solutions: `riccati` beside the exported programs
-    (`spong_mj.programs.default_folder`, i.e. inside JAX's compilation cache, which the commands turn on);
-    None while JAX is not imported (nothing can have turned its cache on) or its cache is off."""
-    if "jax" not in sys.modules:
-        return None
+    (`spong_mj.programs.default_folder`, inside JAX's compilation cache folder, which the commands turn on);
+    None where that cache is off."""
     from spong_mj.programs import default_folder
 
     folder = default_folder()

@@ -149,21 +149,26 @@ def environment() -> str:
     import jax
     import jaxlib
     import mujoco
-    from importlib.metadata import PackageNotFoundError, version
 
     h = hashlib.sha256()
     root = Path(__file__).parent
     for path in source_files():
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
-    versions = []
-    for name in ("mujoco-mjx", "scipy"):  # scipy: the LQR's gain, a constant of the program
-        try:
-            versions.append(f"{name} {version(name)}")
-        except PackageNotFoundError:
-            versions.append(f"{name} none")
+    versions = [f"{name} {package_version(name)}" for name in ("mujoco-mjx", "scipy")]  # scipy: the LQR's gain
     return " ".join([h.hexdigest(), f"python {platform.python_version()}", f"jax {jax.__version__}",
                      f"jaxlib {jaxlib.__version__}", f"mujoco {mujoco.__version__}", f"numpy {np.__version__}",
                      *versions])
+
+
+@functools.lru_cache(maxsize=None)
+def package_version(name: str) -> str:
+    """The installed version of a distribution ('none' where it is not installed), read once (a few ms)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "none"
 
 
 def jax_settings() -> dict[str, Any]:

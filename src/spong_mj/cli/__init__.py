@@ -66,11 +66,12 @@ def use_memory_on_demand(environ=os.environ) -> None:
 
 def use_quick_exit() -> None:
     """At exit, leave the objects still alive to the operating system: `gc.freeze()` in an atexit handler,
-    so that Python's last garbage collections, while it finalizes, need not traverse them (after a map on the
-    2-core CPU, 0.3-0.45 s of the command between its last line and its end, 0.03-0.05 s with this; most of
-    it traversing JAX's objects).  The other atexit handlers still run, and objects freed by reference
-    counting are still freed; only objects in reference cycles at exit are not collected, and Python does not
-    promise their finalizers then anyway (the commands close their files and processes themselves)."""
+    so that Python's last garbage collections, while it finalizes, need not traverse them (after a small map
+    on the 2-core CPU, 0.22-0.45 s between the command's last line and its end, 0.07 s with this; most of it
+    traversing JAX's objects).  The other atexit handlers still run, and objects freed by reference counting
+    are still freed; only objects in reference cycles at exit are not collected, and Python does not promise
+    their finalizers then anyway (the commands close their files and processes themselves).  It holds for
+    the rest of the process, also where run() is called in one (tests, a notebook)."""
     atexit.unregister(gc.freeze)  # once, however often run() is called
     atexit.register(gc.freeze)
 
