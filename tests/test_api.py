@@ -214,6 +214,28 @@ def test_the_compile_cache_is_used_on_the_second_run(tmp_path):
     assert off.returncode == 0 and sm.open_map(tmp_path / "off.npz").attrs["timing"]["compile_cache"]["hits"] == 0
 
 
+def test_a_repeated_mjx_map_loads_its_program_without_building_an_mjx_model(tmp_path):
+    """The MJX model is built when the batch is traced: a repeated map loads its program and imports no
+    MJX (nor trimesh and scipy.spatial, which MJX imports), with the same arrays."""
+    env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
+    env.pop("JAX_ENABLE_X64", None)
+    runs = []
+    for i in range(2):
+        out = tmp_path / f"m{i}.npz"
+        proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "spong_mj.sweep", "--kp", "20:44:2", "--kd",
+                               "5:11:2", "--duration", "1", "--window", "0.5", "--no-progress", "--out", str(out)],
+                              capture_output=True, text=True, env=env)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        imported = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
+        assert "jax" in imported  # the log is the command's imports
+        runs.append((sm.open_map(out).attrs["timing"]["program"], "mujoco.mjx" in imported, "trimesh" in imported))
+    assert runs == [("exported", True, True), ("loaded", False, False)]
+    first, second = sm.open_map(tmp_path / "m0.npz"), sm.open_map(tmp_path / "m1.npz")
+    assert first.attrs["engine"] == "mjx"
+    for name in first.data_vars:
+        np.testing.assert_array_equal(second[name].values, first[name].values)
+
+
 def test_a_repeated_simulate_reads_the_riccati_solution_and_imports_no_scipy(tmp_path):
     """`simulate` on MuJoCo C starts no JAX backend, so with the LQR's Riccati solution kept (the compile
     cache's folder) a repeated command imports no scipy.linalg (0.1-0.3 s) and gives the same trajectory.

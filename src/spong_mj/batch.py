@@ -13,6 +13,7 @@ of the model unbatched.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -147,20 +148,28 @@ class BatchRunner:
         nominal_params = controller_params or model.params
         law, gains, nominal = compile_controller(config, nominal_params, model.torque_range)
         self.law, self.rule = law, rule
-        eng, plant = make_plant(engine, model, model.params, self.dtype)
         base_gains = cast_floats(gains, self.dtype)
         nominal = cast_floats(nominal, self.dtype)
         sensing = Sensing(delay=int(delay), noisy=noise_sigma > 0)
         own_model = bool(cells.plant) or controller_params is not None
-        controller_plant = make_plant(engine, model, nominal_params, self.dtype)[1] if own_model else None
         sigma = jnp.asarray(noise_sigma, self.dtype)
         n_steps = self.n_steps
         dtype = self.dtype
-        if self.kernel == "pallas":  # constants of the kernel as Python numbers
-            base_gains, nominal, plant, controller_plant, base = python_numbers(
-                (base_gains, nominal, plant, controller_plant, base))
+        pallas = self.kernel == "pallas"
+        if pallas:  # constants of the kernel as Python numbers
+            base_gains, nominal, base = python_numbers((base_gains, nominal, base))
         else:
             base = cast_floats(base, self.dtype)
+
+        @functools.cache
+        def plants():
+            """The engine, the simulated plant and the controller's own (None: the same), built when the batch
+            is first traced, as constants (computed here, not in the program): a batch whose program is loaded
+            (`spong_mj.programs`) builds no MJX model and imports no MJX (about 0.5 s on the 2-core CPU)."""
+            with jax.ensure_compile_time_eval():
+                eng, plant = make_plant(engine, model, model.params, dtype)
+                controller_plant = make_plant(engine, model, nominal_params, dtype)[1] if own_model else None
+            return (eng, *python_numbers((plant, controller_plant))) if pallas else (eng, plant, controller_plant)
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
         # what the program depends on besides the code and the inputs' shapes (`spong_mj.programs`)
         self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config,
@@ -173,6 +182,7 @@ class BatchRunner:
         self._compiled: dict[int, object] = {}
 
         def cell(values: dict) -> Verdict:
+            eng, plant, controller_plant = plants()
             g = with_values(base_gains, {k: values[k] for k in cells.gains})
             p = plant_with_params(plant, model, {k: values[k] for k in cells.plant}, dtype) if cells.plant else plant
             key = (jax.random.PRNGKey(values["seed"] if cells.seed else 0)) if sensing.noisy else None
