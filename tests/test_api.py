@@ -228,8 +228,10 @@ def test_a_repeated_mjx_map_loads_its_program_without_building_an_mjx_model(tmp_
         assert proc.returncode == 0, proc.stderr[-2000:]
         imported = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
         assert "jax" in imported  # the log is the command's imports
-        runs.append((sm.open_map(out).attrs["timing"]["program"], "mujoco.mjx" in imported, "trimesh" in imported))
-    assert runs == [("exported", True, True), ("loaded", False, False)]
+        timing = sm.open_map(out).attrs["timing"]
+        runs.append((timing["program"], timing["compile_cache"], "mujoco.mjx" in imported, "trimesh" in imported))
+    # the MJX model is built before the compile JAX's cache events are counted in (BatchRunner.prepare)
+    assert runs == [("exported", {"hits": 0, "misses": 1}, True, True), ("loaded", {"hits": 1, "misses": 0}, False, False)]
     first, second = sm.open_map(tmp_path / "m0.npz"), sm.open_map(tmp_path / "m1.npz")
     assert first.attrs["engine"] == "mjx"
     for name in first.data_vars:

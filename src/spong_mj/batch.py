@@ -197,6 +197,7 @@ class BatchRunner:
             return out[0] if costs is None else Verdict(*out[0]) + tuple(out[2])
 
         self.cell = cell  # values -> Verdict: one cell under vmap, a block of cells in the fused kernel
+        self._plants = plants
         mesh = jax.sharding.Mesh(np.asarray(self.devices), ("cells",))
         self._sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("cells"))
         if self.kernel == "pallas":
@@ -233,15 +234,26 @@ class BatchRunner:
             out[name] = jax.device_put(jnp.asarray(a, input_dtype(name, self.dtype)), self._sharding)
         return out
 
+    def _shapes(self, size: int) -> dict:
+        padded = self.pad(size)
+        return {n: jax.ShapeDtypeStruct((padded, 4) if n == "x0" else (padded,), input_dtype(n, self.dtype),
+                                        sharding=self._sharding)
+                for n in self.cells.names()}
+
+    def prepare(self, size: int) -> None:
+        """Build what tracing the batch for `size` cells needs (the engine's plants, the MJX model) unless its
+        program is saved in `programs` (`compile` loads it then), so that a compile after this does nothing
+        else (JAX's cache events while it runs are the program's)."""
+        if self.programs is None or not self.programs.saved(self._shapes(size), self._program):
+            self._plants()
+
     def compile(self, size: int):
         """Compile for batches of `size` cells (returns the compiled executable): the program is loaded
         from `programs` (a folder of exported programs) when it was saved there, else traced (and saved);
         `self.program` says which."""
         padded = self.pad(size)
         if padded not in self._compiled:
-            shapes = {n: jax.ShapeDtypeStruct((padded, 4) if n == "x0" else (padded,), input_dtype(n, self.dtype),
-                                              sharding=self._sharding)
-                      for n in self.cells.names()}
+            shapes = self._shapes(size)
             if self.programs is None:
                 compiled, self.program = compile_lowered(self._fn.lower(shapes), self.compiler_options), "traced"
             else:

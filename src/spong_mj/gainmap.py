@@ -204,6 +204,8 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         store = _MemoryStore(MAP_ARRAYS)
     resumed = set(store.done)
     mine = set(distributed.share([i for i in range(n_chunks) if i not in resumed]))
+    if len(resumed) < n_chunks:
+        runner.prepare(chunk)  # the engine's data where the batch will be traced, before its compile is counted
     t_setup = time.perf_counter() - t_start  # model, JAX devices, engine data
     t_compile = time.perf_counter()
     with _cache_events() as cache:

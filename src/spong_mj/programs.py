@@ -216,6 +216,13 @@ class ProgramCache:
                           repr(devices), repr(jax_settings()), f"processes {jax.process_count()}"))
         return hashlib.sha256(text.encode()).hexdigest()
 
+    def saved(self, args: Any, what: Any) -> bool:
+        """Whether a program is saved under the key of (`what`, args) (`compile` loads it, unless it is damaged)."""
+        try:
+            return (self.folder / f"{self.key(what, args)}{SUFFIX}").is_file()
+        except Unkeyable:
+            return False
+
     def compile(self, fn: Callable, args: Any, what: Any, options: dict | None = None):
         import jax
         from jax import export
