@@ -95,6 +95,19 @@ def test_an_interrupted_drawing_ends_the_process_and_leaves_no_file(ds, tmp_path
         signal.signal(signal.SIGALRM, previous)
 
 
+def test_a_starting_process_is_sent_no_signal_and_ends_by_itself(monkeypatch, capfd):
+    """Closed while it imports, the process gets no signal (one landing inside an import's C++ code or a GC
+    callback aborts it, or is ignored with a message) and ends by itself, silently, once its imports are done."""
+    signals = []
+    monkeypatch.setattr(subprocess.Popen, "send_signal", lambda self, sig: signals.append(sig))
+    drawer = Drawer()
+    process = drawer._process
+    drawer.close()
+    assert drawer.pid is None and signals == []
+    assert process.wait(timeout=120) == 0  # its imports done, it read the closed input and ended
+    assert capfd.readouterr().err == ""
+
+
 def test_help_starts_no_process(monkeypatch, capsys):
     from spong_mj.cli import sweep
 

@@ -15,13 +15,14 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import traceback
 from pathlib import Path
 
 _LENGTH = struct.Struct("<Q")
-# the second process's start: Ctrl-C is the asking process's (it ends this one with SIGTERM, which unwinds:
-# matplotlib's font-cache lock and a half-written PNG are removed); this process's module path; quiet if
-# anything fails there (the asking process then draws itself)
+# the second process's start: Ctrl-C is the asking process's (which ends this one with SIGTERM while it draws;
+# SIGTERM unwinds, so a half-written PNG is removed); this process's module path; quiet if anything fails
+# there (the asking process then draws itself)
 _START = """import signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
@@ -65,15 +66,18 @@ class Drawer:
     given matplotlib's default settings: this process's rcParams are not sent), returning its path or
     raising its exception (the other process's traceback in a note).  Where the process cannot start,
     has died, or cannot be sent the arguments or send the outcome, the drawing is done in this process.
-    `close()` (or leaving a `with` block) ends the process; an exception while waiting for a drawing
-    (Ctrl-C) ends it too, the drawing unwound.
+    `close()` (or leaving a `with` block) ends the process: once it has answered, at once; while it draws,
+    by SIGTERM, the drawing unwound (so an exception while waiting for a drawing, Ctrl-C, ends it too);
+    while it is starting, by closing its input, which it reads once its imports are done (a signal could
+    land inside them: in C++ code calling back, or a GC callback, where SystemExit aborts the process or
+    is ignored with a message), without waiting for that.
 
     process=False: no process, every drawing in this one.  `Drawer.useful()`: whether a process saves
     time, i.e. matplotlib is not imported in this one yet.
     """
 
     def __init__(self, process: bool = True):
-        self._process, self._idle = None, False  # idle: it has answered and waits for the next request
+        self._process, self._state = None, "starting"  # then 'drawing' (a request sent) or 'idle' (answered)
         if not process or not sys.executable:
             return
         here = str(Path(__file__).resolve().parent.parent)  # found last, if nothing before it has spong_mj
@@ -102,10 +106,10 @@ class Drawer:
             request = None
         if request is not None:
             try:
-                self._idle = False
+                self._state = "drawing"
                 _send(self._process.stdin, request)
                 reply = _receive(self._process.stdout)
-                self._idle = True
+                self._state = "idle"
             except (OSError, EOFError):  # the process died: drawn here
                 self.close()
             except BaseException:  # Ctrl-C while it draws: its reply would answer the next request
@@ -130,13 +134,17 @@ class Drawer:
         if process is None:
             return
         try:
-            try:
-                process.stdin.close()
-            except OSError:  # a request cut off when the process died: its unsent rest is dropped
-                pass
-            if self._idle:  # nothing of its own to finish: no need to wait for Python's shutdown
+            process.stdin.close()
+        except OSError:  # a request cut off when the process died: its unsent rest is dropped
+            pass
+        if self._state == "starting":  # it ends when its imports are done and it reads the closed input
+            process.stdout.close()
+            threading.Thread(target=process.wait, daemon=True).start()  # reaped when it ends
+            return
+        try:
+            if self._state == "idle":  # nothing of its own to finish: no need to wait for Python's shutdown
                 process.kill()
-            else:  # SIGTERM: it exits, unwinding whatever it was importing or drawing
+            else:  # drawing: SIGTERM, and it exits, unwinding the drawing
                 process.terminate()
                 try:
                     process.wait(timeout=10)
