@@ -204,12 +204,13 @@ def _run(config: SweepConfig, checkpoint, progress, log):
         store = _MemoryStore(MAP_ARRAYS)
     resumed = set(store.done)
     mine = set(distributed.share([i for i in range(n_chunks) if i not in resumed]))
-    if len(resumed) < n_chunks:
+    missing = len(resumed) < n_chunks
+    if missing:
         runner.prepare(chunk)  # the engine's data where the batch will be traced, before its compile is counted
     t_setup = time.perf_counter() - t_start  # model, JAX devices, engine data
     t_compile = time.perf_counter()
     with _cache_events() as cache:
-        compiled = runner.compile(chunk) if len(resumed) < n_chunks else None
+        compiled = runner.compile(chunk) if missing else None
     t_compile = time.perf_counter() - t_compile
     if compiled is not None:
         log(f"compiled a batch of {chunk} cells in {t_compile:.1f} s on {len(devices)} {devices[0].platform} device(s)")

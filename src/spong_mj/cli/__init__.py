@@ -11,7 +11,8 @@ import os
 import sys
 from typing import Callable, Sequence
 
-from spong_mj.cli.parsing import eval_number
+# argparse's number types, which every command takes from here
+from spong_mj.cli.parsing import eval_number, finite_float, nonnegative_float, positive_float, positive_int
 from spong_mj.errors import InputError
 
 
@@ -91,42 +92,6 @@ def run(prog: str, main: Callable[[Sequence[str] | None], int | None], argv: Seq
     except KeyboardInterrupt:
         sys.stderr.write(f"{prog}: interrupted\n")
         return 130
-
-
-def _number(kind: str, check: Callable[[float], bool]):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not math.isfinite(value) or not check(value):
-            raise argparse.ArgumentTypeError(f"{text!r} must be {kind}")
-        return value
-
-    parse.__name__ = kind
-    return parse
-
-
-finite_float = _number("a finite number", lambda v: True)
-positive_float = _number("a finite number > 0", lambda v: v > 0)
-nonnegative_float = _number("a finite number >= 0", lambda v: v >= 0)
-
-
-def positive_int(text: str) -> int:
-    """A whole number > 0, also written with an exponent (1e6)."""
-    try:
-        value = int(text)
-    except ValueError:
-        try:
-            number = float(text)
-        except ValueError:
-            number = math.nan
-        if not (math.isfinite(number) and number == int(number)):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        value = int(number)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number > 0")
-    return value
 
 
 def check_model_file(text: str) -> str:

@@ -1,13 +1,15 @@
 """Text to values: what the command lines and TOML files accept, parsed into the library's arguments.
 
 'LO:HI:N' axes, 'NAME=VALUE' parameter assignments, 'NAME=±PCT:N' plant variations,
-'q1,q2,dq1,dq2' states and numbers written as arithmetic of literals and pi.
+'q1,q2,dq1,dq2' states and numbers written as arithmetic of literals and pi; and argparse's number types
+(finite, positive and non-negative floats, positive whole numbers).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -152,3 +154,40 @@ def parse_vary(text: str) -> tuple[str, float, int]:
     if not (math.isfinite(pct_v) and 0 <= pct_v < 100) or n_v < 1:
         raise InputError(f"--vary {text!r}: PCT must lie in [0, 100) and N >= 1")
     return name, pct_v, n_v
+
+
+# argparse types: a number that argparse refuses in one line, naming the text and what is allowed
+def _float_type(kind: str, check: Callable[[float], bool]):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(value) or not check(value):
+            raise argparse.ArgumentTypeError(f"{text!r} must be {kind}")
+        return value
+
+    parse.__name__ = kind
+    return parse
+
+
+finite_float = _float_type("a finite number", lambda v: True)
+positive_float = _float_type("a finite number > 0", lambda v: v > 0)
+nonnegative_float = _float_type("a finite number >= 0", lambda v: v >= 0)
+
+
+def positive_int(text: str) -> int:
+    """A whole number > 0, also written with an exponent (1e6)."""
+    try:
+        value = int(text)
+    except ValueError:
+        try:
+            number = float(text)
+        except ValueError:
+            number = math.nan
+        if not (math.isfinite(number) and number == int(number)):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        value = int(number)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number > 0")
+    return value
