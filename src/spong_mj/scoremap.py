@@ -49,7 +49,7 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     compile_threads: `Scorer`'s."""
     from spong_mj.checkpoint import ChunkStore
     from spong_mj.model import load_model
-    from spong_mj.results import map_dataset
+    from spong_mj.results import import_xarray_meanwhile, map_dataset
 
     if score not in SCORES:
         raise InputError(f"--score {score!r}: allowed {', '.join(SCORES)}")
@@ -82,6 +82,8 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     parts: dict[int, dict] = {}
     t_run = time.perf_counter()
     done = 0
+    if store is None or len(store.done) < n_chunks:
+        import_xarray_meanwhile()  # for the map's Dataset, while the devices score the cells
     for i in range(n_chunks):
         lo, hi = i * chunk, min(n, (i + 1) * chunk)
         if store is not None and i in store.done:
