@@ -216,10 +216,14 @@ class ProgramCache:
                           repr(devices), repr(jax_settings()), f"processes {jax.process_count()}"))
         return hashlib.sha256(text.encode()).hexdigest()
 
+    def path(self, what: Any, args: Any) -> Path:
+        """The file of the program keyed by (`what`, args); raises `Unkeyable` like `key`."""
+        return self.folder / f"{self.key(what, args)}{SUFFIX}"
+
     def saved(self, args: Any, what: Any) -> bool:
         """Whether a program is saved under the key of (`what`, args) (`compile` loads it, unless it is damaged)."""
         try:
-            return (self.folder / f"{self.key(what, args)}{SUFFIX}").is_file()
+            return self.path(what, args).is_file()
         except Unkeyable:
             return False
 
@@ -228,7 +232,7 @@ class ProgramCache:
         from jax import export
 
         try:
-            path = self.folder / f"{self.key(what, args)}{SUFFIX}"
+            path = self.path(what, args)
         except Unkeyable:
             return compile_lowered(fn.lower(args), options), "traced"
         exported = self.load(path)
