@@ -15,6 +15,7 @@ def test_json_report(capsys):
     assert r["params"]["I2"] == 0.33
     assert r["mass_matrix_max_rel_error"] < 1e-9 and r["bias_max_rel_error"] < 1e-9
     assert r["mjx_mass_matrix_max_rel_error"] < 1e-6 and r["mjx_bias_max_rel_error"] < 1e-6
+    assert r["mjx_flat_mass_matrix_max_rel_error"] < 1e-12 and r["mjx_flat_bias_max_rel_error"] < 1e-12
     assert r["passive"]["max_angle_error"] < 1e-6
     assert r["paper"]["K"] == [-242.52, -96.33, -104.59, -49.05]
     assert r["K"] != r["paper"]["K"]

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import collections
+
 import mujoco
+import numpy as np
 
 from spong_mj.coords import paper_to_mujoco
 from spong_mj.model import AcrobotModel
@@ -79,3 +82,46 @@ def mjx_terms(mx, dx, x, with_passive: bool = True):
     bias_forces = dx.qfrc_bias - dx.qfrc_passive if with_passive else dx.qfrc_bias
     dtype = dx.qpos.dtype  # MJX promotes some of its constants to float64 where x64 is on
     return mjx.full_m(mx, dx).astype(dtype), bias_forces.astype(dtype)
+
+
+_FLAT_PROGRAMS: collections.OrderedDict = collections.OrderedDict()  # a few recent models' flat terms programs
+
+
+def mjx_flat_terms(mx, dx, x, with_passive: bool = True):
+    """`mjx_terms` at x (a `spong_mj.xp.Vec` of four components: scalars under vmap, or a block's
+    arrays), evaluated as its flat program (`spong_mj.flat`): MJX's operations on components, the
+    model's constants folded in, so that XLA fuses the terms with the rest of a step.  Leaves of
+    mx and dx that are traced (varied plant parameters, a jitted plant) are inputs of the program.
+    Returns (M as a Vec of row Vecs, h + phi as a Vec)."""
+    import jax
+
+    from spong_mj.flat import flatten
+    from spong_mj.xp import Vec
+
+    leaves, treedef = jax.tree_util.tree_flatten((mx, dx))
+    varying = [i for i, a in enumerate(leaves) if isinstance(a, jax.core.Tracer)]
+    dtype = np.dtype(x.dtype)
+    key = (id(mx), id(dx), tuple(varying), dtype.str, with_passive)
+    entry = _FLAT_PROGRAMS.get(key)
+    if entry is None or entry[0] is not mx or entry[1] is not dx:
+        def terms(state, *values):
+            replaced = list(leaves)
+            for i, v in zip(varying, values):
+                replaced[i] = v
+            m, d = treedef.unflatten(replaced)
+            return mjx_terms(m, d, state, with_passive=with_passive)
+
+        examples = [jax.ShapeDtypeStruct(leaves[i].shape, leaves[i].dtype) for i in varying]
+        entry = (mx, dx, flatten(terms, np.zeros(4, dtype), *examples))
+        _FLAT_PROGRAMS[key] = entry
+        while len(_FLAT_PROGRAMS) > 8:
+            _FLAT_PROGRAMS.popitem(last=False)
+    values = [c for i in varying for c in _components(leaves[i])]
+    M, bias = entry[2](*(x[..., i] for i in range(4)), *values)
+    return Vec(Vec(M[i, j] for j in range(2)) for i in range(2)), Vec(bias[i] for i in range(2))
+
+
+def _components(a):
+    """A traced array's elements, in C order (each a traced scalar)."""
+    flat = a.reshape(-1)
+    return [flat[i] for i in range(flat.shape[0])]

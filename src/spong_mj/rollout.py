@@ -43,7 +43,7 @@ from spong_mj.leaderboard import CostSpec
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.mjterms import has_passive_forces
-from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
+from spong_mj.mjxmodel import import_mjx, mjx_flat_terms, put_mjx
 from spong_mj.errors import InputError
 from spong_mj.params import AcrobotParams, Lumped
 from spong_mj.xp import VEC, Vec, as_vec, namespace
@@ -78,10 +78,7 @@ def plant_terms(engine: Engine, plant: Plant, x):
     """(M, h + phi) of the plant at x (paper coordinates); as Vecs when x is a Vec."""
     if engine.name != "mjx":
         return analytic.mass_matrix(plant.lumped, x), analytic.bias(plant.lumped, x)
-    if not isinstance(x, Vec):
-        return mjx_terms(plant.mx, plant.dx, x, with_passive=engine.passive)
-    M, b = mjx_terms(plant.mx, plant.dx, x.stacked(), with_passive=engine.passive)
-    return Vec(as_vec(M[..., i, :]) for i in range(2)), as_vec(b)
+    return mjx_flat_terms(plant.mx, plant.dx, as_vec(x), with_passive=engine.passive)
 
 
 def state_derivative(M, b, x, tau):
@@ -141,11 +138,9 @@ def rollout(
     block of a fused kernel); every number of the rollout then has that shape.
     The state is carried as a Vec (one array per component: the carry of a
     vmapped batch is then a set of same-shaped arrays, which XLA fuses well);
-    only MJX sees it stacked.  The loop runs over the samples k = 0..n_steps;
-    iteration k folds sample k into the metrics and integrates one step (the step
-    after the last sample is not used), so the simulator's terms appear once in
-    the program: for MJX, the four RK4 stages are one loop over a single stage
-    function and MJX is compiled once.
+    MJX's terms are evaluated on it as their flat program (`spong_mj.mjxmodel.mjx_flat_terms`).
+    The loop runs over the samples k = 0..n_steps; iteration k folds sample k into
+    the metrics and integrates one step (the step after the last sample is not used).
     """
     x0 = as_vec(x0)
     dtype = x0.dtype
@@ -200,35 +195,26 @@ def rollout(
         """RK4 stage j at x + offset dt k_prev; state = (k_prev, weighted sum, torque).
 
         The torque is re-evaluated at the stage ('continuous') or only at the first
-        stage and held ('zoh'); j is a Python int (unrolled stages) or traced.
+        stage and held ('zoh'); j is a Python int (the stages are unrolled).
         Returns the new state and the torque applied at the stage."""
         k_prev, acc, tau = state
-        first = j == 0
-        offset, weight = (STAGE_OFFSET[j], STAGE_WEIGHT[j]) if isinstance(j, int) else (
-            jnp.asarray(STAGE_OFFSET, dtype)[j], jnp.asarray(STAGE_WEIGHT, dtype)[j])
-        xs = x + offset * dt * k_prev
+        xs = x + STAGE_OFFSET[j] * dt * k_prev
         Ms, bs = plant_terms(engine, plant, xs)
-        if not sensed and (law.feedback == "continuous" or first is not False):
+        if not sensed and (law.feedback == "continuous" or j == 0):
             Mc, bc = plant_terms(engine, controller_model, xs) if own_model else (Ms, bs)
-            new = controllers.torque(Mc, bc, xs, mode, law, gains, nominal)
-            tau = new if (law.feedback == "continuous" or first is True) else jnp.where(first, new, tau)
+            tau = controllers.torque(Mc, bc, xs, mode, law, gains, nominal)
         if dist.friction or dist.motor or external is not None:
             Ms, bs = disturb.disturbed_terms(dist, dv, Ms, bs, xs, external)
         k_j = state_derivative(Ms, bs, xs, tau)
-        return (k_j, acc + weight * k_j, tau), tau
+        return (k_j, acc + STAGE_WEIGHT[j] * k_j, tau), tau
 
     def step(x, mode, tau, external):
         """One RK4 step from x; returns the next state and the torque applied at x."""
         zero = VEC.zeros_like(x)
         state = (zero, zero, jnp.zeros(cell_shape, dtype) if tau is None else tau)
-        if engine.name == "mjx":  # a loop over the stages: MJX's graph is compiled once, not four times
-            state = batched_like(state, cell_shape, x, mode, external)
-            state, taus = jax.lax.scan(lambda s, j: stage(x, mode, s, j, external), state, jnp.arange(4))
-            tau_at_x = taus[0]
-        else:  # unrolled: XLA fuses the four stages with the rest of the step
-            state, tau_at_x = stage(x, mode, state, 0, external)
-            for j in range(1, 4):
-                state, _ = stage(x, mode, state, j, external)
+        state, tau_at_x = stage(x, mode, state, 0, external)  # unrolled: XLA fuses the stages with the step
+        for j in range(1, 4):
+            state, _ = stage(x, mode, state, j, external)
         return (x + (dt / 6.0) * state[1]).astype(dtype), tau_at_x
 
     def body(carry: Carry, k):

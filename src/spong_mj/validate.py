@@ -46,15 +46,17 @@ def relative_error(got: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 def dynamics_agreement(model: AcrobotModel, states: np.ndarray, programs=True) -> dict[str, float]:
-    """Max relative error of M and h + phi: MuJoCo C vs analytic, and MJX (float64) vs MuJoCo C.
+    """Max relative error of M and h + phi: MuJoCo C vs analytic, and MJX (float64) vs MuJoCo C, for MJX's
+    arrays (`mjx_terms`) and for its flat program, as the rollouts evaluate it (`mjx_flat_terms`).
 
     programs: where MJX's batch keeps its exported program (`spong_mj.programs.program_cache`), so that a
     repeated call loads it instead of building the MJX model and tracing MJX (about 2 s)."""
     import jax
     import jax.numpy as jnp
 
-    from spong_mj.mjxmodel import import_mjx, mjx_terms, put_mjx
+    from spong_mj.mjxmodel import import_mjx, mjx_flat_terms, mjx_terms, put_mjx
     from spong_mj.programs import model_digest, program_cache
+    from spong_mj.xp import as_vec
 
     c = model.params.lumped()
     data = model.make_data()
@@ -66,20 +68,28 @@ def dynamics_agreement(model: AcrobotModel, states: np.ndarray, programs=True) -
 
     @jax.jit
     def mjx_batch(x):  # traced only where no saved program is loaded
-        mx = put_mjx(model)
-        dx = import_mjx().make_data(mx)
-        return jax.vmap(lambda s: mjx_terms(mx, dx, s))(x)
+        with jax.ensure_compile_time_eval():  # the model as constants, as a map's batch has it
+            mx = put_mjx(model)
+            dx = import_mjx().make_data(mx)
+
+        def flat(s):
+            M, b = mjx_flat_terms(mx, dx, as_vec(s))
+            return jnp.stack([jnp.stack([M[..., i, j] for j in range(2)]) for i in range(2)]), jnp.stack([*b])
+
+        return jax.vmap(lambda s: mjx_terms(mx, dx, s))(x), jax.vmap(flat)(x)
 
     x = jnp.asarray(states)
     cache = program_cache(programs)
     terms = mjx_batch if cache is None else cache.compile(
         mjx_batch, jax.ShapeDtypeStruct(x.shape, x.dtype), ("validate.dynamics_agreement", model_digest(model.mj)))[0]
-    M_j, b_j = (np.asarray(a) for a in terms(x))
+    (M_j, b_j), (M_f, b_f) = jax.tree_util.tree_map(np.asarray, terms(x))
     return {
         "mass_matrix_max_rel_error": float(relative_error(M_c, analytic.mass_matrix(c, states)).max()),
         "bias_max_rel_error": float(relative_error(b_c, analytic.bias(c, states)).max()),
         "mjx_mass_matrix_max_rel_error": float(relative_error(M_j, M_c).max()),
         "mjx_bias_max_rel_error": float(relative_error(b_j, b_c).max()),
+        "mjx_flat_mass_matrix_max_rel_error": float(relative_error(M_f, M_c).max()),
+        "mjx_flat_bias_max_rel_error": float(relative_error(b_f, b_c).max()),
     }
 
 
@@ -175,9 +185,10 @@ def format_report(r: dict) -> str:
         out.append(f"note: armature {r['armature']} and damping {r['damping']} are not in eqs. (1)-(2);"
                    " the analytic model leaves them out")
     out += ["", f"Dynamics terms at {r['n_states']} random states (max relative error, 2-norm)"]
-    out.append(table(["quantity", "MuJoCo C vs analytic", "MJX float64 vs MuJoCo C"], [
-        ["mass matrix D(q)", r["mass_matrix_max_rel_error"], r["mjx_mass_matrix_max_rel_error"]],
-        ["bias h + phi", r["bias_max_rel_error"], r["mjx_bias_max_rel_error"]],
+    out.append(table(["quantity", "MuJoCo C vs analytic", "MJX float64 vs MuJoCo C", "MJX flat program vs MuJoCo C"], [
+        ["mass matrix D(q)", r["mass_matrix_max_rel_error"], r["mjx_mass_matrix_max_rel_error"],
+         r["mjx_flat_mass_matrix_max_rel_error"]],
+        ["bias h + phi", r["bias_max_rel_error"], r["mjx_bias_max_rel_error"], r["mjx_flat_bias_max_rel_error"]],
     ]))
     ps = r["passive"]
     out += ["", f"Passive trajectory, {ps['duration']:g} s from x0 = {np.round(ps['x0'], 4).tolist()}:"
