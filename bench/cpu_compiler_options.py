@@ -1,5 +1,5 @@
-"""XLA's CPU option of `spong_mj.programs.MJX_CPU_COMPILER_OPTIONS` (its older LLVM IR emitters for fusions)
-against XLA's defaults, side by side.
+"""XLA's CPU option xla_cpu_use_fusion_emitters=False (its older LLVM IR emitters for fusions), which the MJX
+engine's batches took until MJX's terms became a flat program (2026-12-22), against XLA's defaults, side by side.
 
     python bench/cpu_compiler_options.py [--rounds 2] [--out bench/results/cpu_compiler_options.json]
 
@@ -7,9 +7,8 @@ Each round runs each map twice, once with the option given to every XLA compile 
 defaults, alternating, each a fresh command with its own compilation cache kept across rounds (so round 1
 compiles and later rounds load): the default map (MJX, 667 cells x 20 s), a small analytic map and a small
 Sigma2 map on MJX.  Prints each run's whole-command time and the map's own stepping time (`meta.timing.run_s`),
-and whether the two variants' arrays are identical.  The commands give the option to the MJX engine's
-batches only: the analytic engine ran slower with it.  Figures are for the machine it runs on; nothing
-here is a test.
+and whether the two variants' arrays are identical.  The commands themselves now give no option to any
+batch.  Figures are for the machine it runs on; nothing here is a test.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ MAPS = {
     "analytic map 32 x 32": ["--engine", "analytic", "--kp", "20:60:32", "--kd", "2:14:32"],
     "Sigma2 MJX map 8 x 8, 30 s": ["--controller", "pfl2", "--kp", "40:140:8", "--alpha", "0.3:0.8:8", "--duration", "30"],
 }
-from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS as OPTIONS  # noqa: E402 - beside its use
+OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 # `python -m spong_mj.sweep` with every XLA compile given OPTIONS (argv[1] '1') or none ('0'), whatever
 # options the command itself would give

@@ -3,14 +3,13 @@
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import spong_mj.batch
 from spong_mj.batch import BatchRunner, CellSpec
 from spong_mj.controllers import ControllerConfig
-from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS, SUFFIX, Unkeyable, compile_lowered, fingerprint
+from spong_mj.programs import SUFFIX, Unkeyable, fingerprint
 
 X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)
 INPUTS = {"kp": np.array([20.0, 40.0, 60.0]), "kd": np.array([4.0, 8.0, 2.0])}
@@ -137,40 +136,3 @@ def test_fingerprints_tell_apart_what_can_change_a_program():
     assert fingerprint(laws.pfl1_torque) == fingerprint(laws.pfl1_torque)
 
 
-def test_mjx_batches_on_the_cpu_take_the_cpu_options_and_analytic_ones_xla_defaults(model):
-    options = {engine: BatchRunner(model, ControllerConfig("pfl1"), CellSpec(gains=("kp", "kd")), duration=0.005,
-                                   x0=X0, engine=engine, programs=None).compiler_options
-               for engine in ("mjx", "analytic")}
-    assert options == {"mjx": MJX_CPU_COMPILER_OPTIONS, "analytic": {}} and MJX_CPU_COMPILER_OPTIONS
-
-
-def test_an_option_this_xla_does_not_know_compiles_with_its_defaults_and_other_errors_are_raised():
-    lowered = jax.jit(lambda x: jnp.sin(x) * 3.0).lower(jnp.linspace(0.0, 1.0, 5))
-    expected = np.sin(np.linspace(0.0, 1.0, 5)) * 3.0
-    np.testing.assert_allclose(compile_lowered(lowered, {"xla_cpu_no_such_option": True})(jnp.linspace(0.0, 1.0, 5)),
-                               expected, rtol=1e-6)
-    np.testing.assert_allclose(compile_lowered(lowered)(jnp.linspace(0.0, 1.0, 5)), expected, rtol=1e-6)
-    with pytest.raises(Exception, match="xla_cpu_use_fusion_emitters"):
-        compile_lowered(lowered, {"xla_cpu_use_fusion_emitters": "not a bool"})
-
-
-def test_the_mjx_cpu_options_change_a_float64_sigma2_rollout_by_rounding_only(model, monkeypatch):
-    compiled = []
-    original = spong_mj.batch.compile_lowered
-    monkeypatch.setattr(spong_mj.batch, "compile_lowered",
-                        lambda lowered, options=None: compiled.append(dict(options)) or original(lowered, options))
-
-    def verdicts():
-        runner = BatchRunner(model, ControllerConfig("pfl2"), CellSpec(gains=("kp", "alpha")), duration=3.0, x0=X0,
-                             engine="mjx", dtype="float64", programs=None)
-        return runner({"kp": np.array([60.0, 100.0, 140.0]), "alpha": np.array([0.3, 0.5, 0.8])})
-
-    fast = verdicts()
-    monkeypatch.setattr(spong_mj.batch, "MJX_CPU_COMPILER_OPTIONS", {})
-    default = verdicts()
-    assert compiled == [MJX_CPU_COMPILER_OPTIONS, {}]
-    for name, value in fast.items():
-        if value.dtype.kind == "f":
-            np.testing.assert_allclose(value, default[name], rtol=1e-12, atol=1e-12, err_msg=name)
-        else:
-            np.testing.assert_array_equal(value, default[name], err_msg=name)

@@ -30,7 +30,7 @@ from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
 from spong_mj.model import AcrobotModel
 from spong_mj.errors import InputError
-from spong_mj.programs import MJX_CPU_COMPILER_OPTIONS, compile_lowered, model_digest, program_cache
+from spong_mj.programs import model_digest, program_cache
 from spong_mj.params import PLANT_AXES, AcrobotParams, lumped_constants
 from spong_mj.rollout import (
     Plant,
@@ -140,8 +140,6 @@ class BatchRunner:
         self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)
         self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
                                     fused=config.law.supports("fused"))
-        mjx_on_cpu = engine == "mjx" and self.devices[0].platform == "cpu"
-        self.compiler_options = MJX_CPU_COMPILER_OPTIONS if mjx_on_cpu else {}
         self.costs = costs
         self.n_steps = steps_for(duration, dt)
         self.dt = dt
@@ -255,9 +253,9 @@ class BatchRunner:
         if padded not in self._compiled:
             shapes = self._shapes(size)
             if self.programs is None:
-                compiled, self.program = compile_lowered(self._fn.lower(shapes), self.compiler_options), "traced"
+                compiled, self.program = self._fn.lower(shapes).compile(), "traced"
             else:
-                compiled, self.program = self.programs.compile(self._fn, shapes, self._program, self.compiler_options)
+                compiled, self.program = self.programs.compile(self._fn, shapes, self._program)
             self._compiled[padded] = compiled
         return self._compiled[padded]
 

@@ -31,30 +31,6 @@ PACKAGE = __name__.rsplit(".", 1)[0]
 CUSTOM_CALLS = ("__gpu$xla.gpu.triton",)
 
 
-# XLA options for the MJX engine's programs on the CPU: XLA's older LLVM IR emitters for fusions step the
-# MJX maps 7-24 % faster on the 2-core CPU than its MLIR fusion emitters (jaxlib 0.10's default;
-# `bench/cpu_compiler_options.py`).  The default map's arrays are identical; a Sigma2 map's floats differ
-# in rounding (float64: by at most 4e-12 after 30 s; float32: by up to 1e-3 in final_error, peak torque
-# and energy, with the same verdicts), the standard issue 3/7 set for a fast path.  The analytic engine
-# keeps XLA's defaults: it stepped 10-20 % slower with these.  jaxlib 0.11.2 no longer knows the option
-# (seen on the GPU machine), and compiles with its defaults (`compile_lowered`).
-MJX_CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-
-
-def compile_lowered(lowered, options: dict | None = None):
-    """`lowered.compile()` with XLA `options` where this XLA knows them (one that does not compiles with
-    its defaults)."""
-    from jax.errors import JaxRuntimeError
-
-    if options:
-        try:
-            return lowered.compile(compiler_options=dict(options))
-        except JaxRuntimeError as exc:
-            if "No such compile option" not in str(exc):
-                raise
-    return lowered.compile()
-
-
 class Unkeyable(Exception):
     """An argument whose fingerprint is unknown (its program is traced every time)."""
 
@@ -197,8 +173,8 @@ def program_cache(programs: str | Path | None | bool = True) -> ProgramCache | N
 
 @dataclasses.dataclass(frozen=True)
 class ProgramCache:
-    """Exported programs in `folder`: `compile(fn, args, what, options)` compiles jitted `fn` for `args`
-    (ShapeDtypeStructs) with XLA `options` (`compile_lowered`), loading the program saved under the key
+    """Exported programs in `folder`: `compile(fn, args, what)` compiles jitted `fn` for `args`
+    (ShapeDtypeStructs), loading the program saved under the key
     of (`what`, args, devices, environment) or exporting it there first. Returns (compiled, how): how is
     'loaded', 'exported', 'traced' (no key: `what` holds something unkeyable), or 'traced (...)' with the
     reason where the program could not be exported or saved."""
@@ -227,18 +203,18 @@ class ProgramCache:
         except Unkeyable:
             return False
 
-    def compile(self, fn: Callable, args: Any, what: Any, options: dict | None = None):
+    def compile(self, fn: Callable, args: Any, what: Any):
         import jax
         from jax import export
 
         try:
             path = self.path(what, args)
         except Unkeyable:
-            return compile_lowered(fn.lower(args), options), "traced"
+            return fn.lower(args).compile(), "traced"
         exported = self.load(path)
         if exported is not None:
             try:
-                return compile_lowered(jax.jit(exported.call).lower(args), options), "loaded"
+                return jax.jit(exported.call).lower(args).compile(), "loaded"
             except Exception:  # a saved program this JAX cannot compile (a setting outside the key): export again
                 pass
         try:
@@ -246,9 +222,9 @@ class ProgramCache:
                                                           for c in CUSTOM_CALLS])(args)
             data = exported.serialize()
         except Exception as exc:  # a program jax.export cannot serialize still runs, traced
-            return compile_lowered(fn.lower(args), options), f"traced (not exported: {type(exc).__name__}: {exc})"[:300]
+            return fn.lower(args).compile(), f"traced (not exported: {type(exc).__name__}: {exc})"[:300]
         how = "exported" if self.save(path, data) else f"traced (not saved in {self.folder})"
-        return compile_lowered(jax.jit(exported.call).lower(args), options), how
+        return jax.jit(exported.call).lower(args).compile(), how
 
     @staticmethod
     def load(path: Path):
