@@ -49,12 +49,47 @@ def test_a_flat_program_computes_what_jax_computes():
     assert len(program.operations) < len(jax.make_jaxpr(small_function)(np.zeros(4)).jaxpr.eqns)
 
 
+def edge_cases(x):
+    """What folding and sharing must keep as JAX has it: signed zeros (not the two exceptions of x * 0 and
+    x + 0 that spong_mj.flat names), XLA's integer division (by zero, of INT_MIN by -1), saturating
+    float-to-integer conversion, reshape with a permutation, the sign of -0."""
+    ints = jnp.array([-7, 7, -2**31, 5, 3], jnp.int32)
+    by = jnp.array([2, 0, -1, -3, 0], jnp.int32)
+    folded = (jax.lax.div(ints, by) + jax.lax.rem(ints, by)).astype(x.dtype)
+    saturated = jax.lax.convert_element_type(jnp.array([jnp.nan, 1e20, -1e20, -2.7]), jnp.int32).astype(x.dtype)
+    zeros = jnp.stack([x[0] / 0.0, x[0] / -0.0, x[1] - 0.0, jnp.sign(x[1]), jnp.sign(jnp.array(-0.0))])
+    permuted = jax.lax.reshape(jnp.stack([x[:2], x[2:]]), (4,), dimensions=(1, 0))
+    return folded, saturated, zeros, permuted
+
+
+def test_a_flat_program_keeps_signed_zeros_and_xlas_integer_arithmetic():
+    program = flatten(edge_cases, np.zeros(4))
+    rows = np.array([[1.5, -0.0, 2.0, -3.0], [-2.0, 0.0, -1.0, 4.0]])
+    got = flat_on_rows(program, rows)
+    want = [np.asarray(a) for a in jax.vmap(edge_cases)(jnp.asarray(rows))]
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g.reshape(w.shape), w)
+        np.testing.assert_array_equal(np.signbit(g.reshape(w.shape)), np.signbit(w))
+
+
 def test_a_flat_program_refuses_what_it_cannot_flatten():
     def loop(x):
         return jax.lax.while_loop(lambda c: c[0] < 10.0, lambda c: c * 2.0, x)
 
+    def counted(x):  # a scan: its body is not a call, to be inlined once
+        return jax.lax.fori_loop(0, 3, lambda i, c: c * 2.0, x)
+
+    def indexed(x):
+        return x[x[0].astype(jnp.int32)]
+
     with pytest.raises(NotImplementedError, match="'while'"):
         flatten(loop, np.ones(2))
+    with pytest.raises(NotImplementedError, match="'scan'|'while'"):
+        flatten(counted, np.ones(2))
+    with pytest.raises(NotImplementedError, match="computed indices"):
+        flatten(indexed, np.ones(2))
+    constant_loop = flatten(lambda x: x + jax.lax.fori_loop(0, 3, lambda i, c: c * 2.0, 1.0), np.ones(2))
+    np.testing.assert_array_equal(flat_on_rows(constant_loop, np.ones((1, 2)))[0], [[9.0, 9.0]])
 
 
 @pytest.fixture(scope="module")

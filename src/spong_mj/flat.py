@@ -13,10 +13,15 @@ one shape, one per input component: a cell's scalars under vmap, or a block's ve
 kernel, where the whole evaluation is one elementwise expression that XLA fuses with the rest of the
 step.
 
-Folding keeps each value exactly, with two exceptions that no finite, non-zero result can show:
-x * 0 is a zero of the constant's sign (MJX's product is nan where x is not finite, and its zero's
-sign is that of the product), and x + 0 is x (+0 where x is -0).  `spong_mj.mjxmodel.mjx_flat_terms`
-checks the terms against MJX's own (tests/test_flat.py).
+Constants are folded with NumPy where it performs the same IEEE operation (arithmetic, comparisons,
+data movement, XLA's integer division), and by JAX on the CPU otherwise (transcendental functions,
+powers, float-to-integer conversions: XLA's CPU results, which a GPU's can differ from in the last bit);
+sums and dot products of constants are taken in index order.  The identities keep each value exactly,
+with two exceptions that no finite, non-zero result can show: x * 0 is a zero of the constant's sign
+(the product is nan where x is not finite, and its zero's sign is that of the product), and x + 0 is x
+(+0 where x is -0).  Loops, conditionals and reductions with a body of their own are evaluated where
+their operands are constant and refused otherwise.  `spong_mj.mjxmodel.mjx_flat_terms` checks the terms
+against MJX's own (tests/test_flat.py).
 """
 
 from __future__ import annotations
@@ -82,17 +87,22 @@ def flatten(fn: Callable, *examples) -> FlatProgram:
 
 _NUMPY = {  # elementwise primitives on constants: NumPy's function of the same IEEE operation
     "add": np.add, "sub": np.subtract, "mul": np.multiply, "neg": np.negative, "max": np.maximum,
-    "min": np.minimum, "abs": np.abs, "sign": np.sign, "sin": np.sin, "cos": np.cos, "sqrt": np.sqrt,
-    "exp": np.exp, "log": np.log, "tanh": np.tanh, "atan2": np.arctan2, "floor": np.floor, "ceil": np.ceil,
+    "min": np.minimum, "abs": np.abs, "sign": lambda x: np.where(x == 0, x, np.sign(x)), "sqrt": np.sqrt,
+    "floor": np.floor, "ceil": np.ceil,
     "lt": np.less, "le": np.less_equal, "gt": np.greater, "ge": np.greater_equal, "eq": np.equal,
     "ne": np.not_equal, "and": np.bitwise_and, "or": np.bitwise_or, "xor": np.bitwise_xor,
     "not": np.invert, "is_finite": np.isfinite, "square": np.square, "copy": np.positive,
-    "copy_p": np.positive, "rem": np.fmod, "pow": np.power,
 }
-_ELEMENTWISE = {*_NUMPY, "div", "select_n", "convert_element_type", "integer_pow", "clamp", "rsqrt", "tan",
+_ELEMENTWISE = {*_NUMPY, "div", "rem", "select_n", "convert_element_type", "integer_pow", "clamp", "rsqrt", "tan",
+                "sin", "cos", "exp", "log", "tanh", "atan2", "pow",
                 "asin", "acos", "atan", "sinh", "cosh", "log1p", "expm1", "logistic", "erf", "cbrt", "exp2",
                 "round", "nextafter"}
-_CALLS = ("jaxpr", "call_jaxpr", "fun_jaxpr")  # parameters holding a called jaxpr (jit, custom_jvp_call, ...)
+# primitives that call a jaxpr once, and the parameter holding it: evaluated inline (loops, conditionals and
+# reductions with a body of their own are not calls: on constants JAX evaluates them, on computed values
+# flatten refuses them)
+_CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr",
+          "custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr", "custom_vjp_call_jaxpr": "fun_jaxpr",
+          "checkpoint": "jaxpr", "remat": "jaxpr"}
 
 
 def _object_array(items, shape) -> np.ndarray:
@@ -149,7 +159,7 @@ class _Builder:
         simple = _simplified(name, args, params, dtype)
         if simple is not None:
             return simple
-        key = (name, tuple(a.index if isinstance(a, Node) else ("c", a.dtype.str, a.item()) for a in args),
+        key = (name, tuple(a.index if isinstance(a, Node) else (a.dtype.str, a.tobytes()) for a in args),
                _frozen(params))
         if key[2] is not None and key in self._seen:
             return self._seen[key]
@@ -184,7 +194,7 @@ class _Builder:
         from jax.extend import core
 
         name, params = eqn.primitive.name, eqn.params
-        called = next((params[k] for k in _CALLS if k in params), None)
+        called = params.get(_CALLS.get(name, ""))
         if called is not None:  # jit, custom_jvp_call, ...: its jaxpr, inline
             if isinstance(called, core.ClosedJaxpr):
                 return self.evaluate(called.jaxpr, called.consts, ins)
@@ -200,9 +210,14 @@ class _Builder:
                                  out_dtypes[0]) for i in np.ndindex(shape)]
             return [_object_array(items, shape)]
         if name in _STRUCTURE:
-            outs = _STRUCTURE[name]([_objects(x) if i in _data_operands(name, len(ins)) else x
-                                     for i, x in enumerate(ins)], params)
-            return outs if eqn.primitive.multiple_results else [outs]
+            data = _data_operands(name, len(ins))
+            if not all(_constant(x) for i, x in enumerate(ins) if i not in data):
+                raise NotImplementedError(f"flatten: {name} with computed indices is not supported")
+            outs = _STRUCTURE[name]([_objects(x) if i in data else x for i, x in enumerate(ins)], params)
+            outs = outs if eqn.primitive.multiple_results else [outs]
+            return [_map(lambda c, d=d: _typed(c, d), o) if o.dtype == object else o for o, d in zip(outs, out_dtypes)]
+        if any(v.aval.dtype != out_dtypes[0] for v in eqn.invars[:2]) and name in ("dot_general", "reduce_sum"):
+            raise NotImplementedError(f"flatten: {name} into another dtype is not supported")
         if name == "dot_general":
             return [self.dot_general(ins, params, out_dtypes[0])]
         if name == "reduce_sum":
@@ -303,7 +318,7 @@ def _simplified(name, args, params, dtype):
             return b
         if _is(b, 0):
             return a
-    elif name == "sub" and _is(args[1], 0):
+    elif name == "sub" and _is(args[1], 0) and not np.signbit(args[1]):  # x - (+0) is x, also for x = -0
         return args[0]
     elif name == "div" and _is(args[1], 1):
         return args[0]
@@ -316,24 +331,46 @@ def _simplified(name, args, params, dtype):
     return None
 
 
+def _integer_division(name, a, b):
+    """XLA's integer div (towards zero) or rem (the dividend's sign), with its results for a zero divisor
+    (div -1, rem a) and for INT_MIN / -1 (div INT_MIN, rem 0), element by element in Python integers."""
+    a, b = np.broadcast_arrays(np.asarray(a), np.asarray(b))
+    dtype = np.result_type(a, b)
+    low = int(np.iinfo(dtype).min)
+
+    def one(x, y):
+        if y == 0:
+            return -1 if name == "div" else x
+        if x == low and y == -1:
+            return low if name == "div" else 0
+        q = abs(x) // abs(y) * (1 if (x < 0) == (y < 0) else -1)
+        return q if name == "div" else x - y * q
+
+    return np.array([one(int(x), int(y)) for x, y in zip(a.reshape(-1), b.reshape(-1))], dtype).reshape(a.shape)
+
+
 def _eval_constant(primitive, ins, params) -> list:
-    """primitive on constant arrays, by NumPy where it has the same operation, else by JAX on the CPU."""
+    """primitive on constant arrays, by NumPy where it is the same IEEE operation (arithmetic, comparisons,
+    data movement), else by JAX on the CPU (transcendental functions, powers, conversions from floats to
+    integers and the rest: XLA's CPU results, which a GPU's can differ from in the last bit)."""
     name = primitive.name
     if name in _NUMPY and all(v is None for v in params.values()):
         return [_NUMPY[name](*ins)]
-    if name == "div":
-        a, b = ins
-        return [np.divide(a, b) if np.issubdtype(np.result_type(a, b), np.inexact)
-                else np.sign(a) * np.sign(b) * (np.abs(a) // np.abs(b))]
-    if name == "integer_pow":
-        return [np.power(ins[0], params["y"]) if params["y"] >= 0 else 1 / np.power(ins[0], -params["y"])]
-    if name == "convert_element_type":
+    if name in ("div", "rem") and all(np.issubdtype(np.asarray(x).dtype, np.integer) for x in ins):
+        return [_integer_division(name, *ins)]
+    if name == "div" and all(np.issubdtype(np.asarray(x).dtype, np.floating) for x in ins):
+        return [np.divide(*ins)]
+    if name == "rem" and all(np.issubdtype(np.asarray(x).dtype, np.floating) for x in ins):
+        return [np.fmod(*ins)]
+    if name == "convert_element_type" and not (np.issubdtype(np.asarray(ins[0]).dtype, np.floating)
+                                               and np.issubdtype(params["new_dtype"], np.integer)):
         return [np.asarray(ins[0]).astype(params["new_dtype"])]
     if name == "select_n":
         which, *cases = np.broadcast_arrays(*ins)
         return [np.choose(which.astype(int), cases)]
     table = _STRUCTURE if name in _STRUCTURE else _CONSTANT_ONLY
-    if name in table:
+    integer_keys = name != "sort" or all(np.asarray(k).dtype.kind in "biu" for k in ins[: params["num_keys"]])
+    if name in table and integer_keys:
         out = table[name](list(ins), params)
         return out if primitive.multiple_results else [out]
     import jax
@@ -402,9 +439,7 @@ def _gather(ins, p):
     out_rank = len(batch_shape) + len(window_dims)
     batch_positions = [d for d in range(out_rank) if d not in dn.offset_dims]
     fill = p["mode"].name == "FILL_OR_DROP"
-    fill_value = p.get("fill_value")
-    if fill_value is None:
-        fill_value = np.nan if np.issubdtype(operand.dtype, np.inexact) else 0
+    fill_value = p.get("fill_value")  # lax.gather records it
     out_shape = [0] * out_rank
     for pos, n in zip(batch_positions, batch_shape):
         out_shape[pos] = n
@@ -487,9 +522,9 @@ _STRUCTURE = {  # data movement: name -> f(operands, params); what it returns is
     "slice": lambda ins, p: ins[0][tuple(slice(s, e, st) for s, e, st in zip(
         p["start_indices"], p["limit_indices"], p["strides"] or [1] * ins[0].ndim))].copy(),
     "squeeze": lambda ins, p: ins[0].reshape([n for d, n in enumerate(ins[0].shape) if d not in p["dimensions"]]),
-    "expand_dims": lambda ins, p: np.expand_dims(ins[0], p["dimensions"]),
     "broadcast_in_dim": _broadcast_in_dim,
-    "reshape": lambda ins, p: ins[0].reshape(p["new_sizes"]),
+    "reshape": lambda ins, p: (ins[0] if p["dimensions"] is None else ins[0].transpose(p["dimensions"])).reshape(
+        p["new_sizes"]),
     "transpose": lambda ins, p: ins[0].transpose(p["permutation"]).copy(),
     "rev": lambda ins, p: np.flip(ins[0], p["dimensions"]).copy(),
     "concatenate": lambda ins, p: np.concatenate([_objects(x) for x in ins] if any(
