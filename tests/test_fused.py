@@ -86,14 +86,29 @@ def test_pallas_kernel_with_varied_plants(model):
     assert len(set(out[1]["peak_torque"].tolist())) == 6, "each cell must see its own plant"
 
 
+def test_pallas_kernel_runs_mjx_as_the_vmapped_rollout(model):
+    """MJX's terms (its flat program, the model's constants folded in) in the fused kernel: every verdict
+    field of every cell equal to jit(vmap) of MJX's rollout (float64, Pallas interpreter)."""
+    kp, kd = np.meshgrid(np.linspace(20, 60, 16), np.linspace(4, 12, 8))
+    inputs = {"kp": kp.ravel(), "kd": kd.ravel()}
+    out = {kernel: BatchRunner(model, ControllerConfig.for_law("pfl1"), CellSpec(gains=("kp", "kd")), duration=4.0,
+                               x0=X0, engine="mjx", dtype="float64", rule=SuccessRule(window=0.5),
+                               kernel=kernel)(inputs) for kernel in ("xla", "pallas")}
+    assert 0 < out["xla"]["captured"].sum() < len(kp.ravel())
+    for name, value in out["xla"].items():
+        np.testing.assert_array_equal(out["pallas"][name], value, err_msg=name)
+
+
 def test_kernel_choice():
     gains = CellSpec(gains=("kp",))
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "gpu") == "pallas"
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "cpu") == "xla"
     assert choose_kernel("auto", "analytic", gains, 2, 0.0, "gpu") == "xla"
     assert choose_kernel("auto", "mjx", gains, 0, 0.0, "gpu") == "xla"
-    with pytest.raises(InputError, match="mjx engine"):
-        choose_kernel("pallas", "mjx", gains, 0, 0.0, "gpu")
+    assert choose_kernel("pallas", "mjx", gains, 0, 0.0, "gpu") == "pallas"
+    assert choose_kernel("pallas", "analytic", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu") == "pallas"
+    with pytest.raises(InputError, match="mapped plant parameters on the mjx engine"):
+        choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu")
     with pytest.raises(InputError, match="a mapped x0"):
         choose_kernel("pallas", "analytic", CellSpec(x0=True), 0, 0.0, "gpu")
     with pytest.raises(InputError, match="unknown"):
@@ -111,20 +126,14 @@ def test_sweep_cli_kernel_option(tmp_path, capsys):
     _, arrays, meta = map_parts(open_map(out))
     assert meta["kernel"] == "pallas" and arrays["captured"].shape == (2, 1)
     with pytest.raises(InputError, match="pallas kernel"):
-        main(["--kernel", "pallas", "--kp", "40", "--kd", "8", "--duration", "1", "--window", "0.5", "--out", str(tmp_path / "m.npz")])
+        main(["--kernel", "pallas", "--feedback", "zoh", "--delay", "2", "--kp", "40", "--kd", "8", "--duration", "1",
+              "--window", "0.5", "--out", str(tmp_path / "m.npz")])
+    assert not (tmp_path / "m.npz").exists()
 
 
-@pytest.mark.parametrize("law,feedback,cells", [
-    ("pfl1", "continuous", CellSpec(gains=("kp", "kd"))),
-    ("pfl1", "zoh", CellSpec(gains=("kp", "kd"))),
-    ("pfl2", "continuous", CellSpec(gains=("kp", "alpha"))),
-    ("energy", "continuous", CellSpec(gains=("k1", "k3"))),
-    ("pfl1", "continuous", CellSpec(gains=("kp",), plant=("m2", "I2"))),
-])
-def test_kernel_lowers_to_a_valid_triton_module(model, monkeypatch, law, feedback, cells):
-    """The kernel lowered for CUDA on this CPU and checked by MLIR's verifier, so that a kernel which
-    only the GPU's compiler would reject fails here (one did: a select of two integer literals
-    under a scalar predicate was typed i1)."""
+def lower_for_cuda_and_verify(monkeypatch, runner, shapes):
+    """Lower the runner's kernel for CUDA on this CPU, each Triton module checked by MLIR's verifier;
+    returns how many modules were verified."""
     from jax._src.pallas.triton import lowering
 
     from spong_mj.fused import fused_cells
@@ -139,12 +148,28 @@ def test_kernel_lowers_to_a_valid_triton_module(model, monkeypatch, law, feedbac
         return result
 
     monkeypatch.setattr(lowering, "lower_jaxpr_to_triton_module", lower_and_verify)
+    jax.jit(lambda v: fused_cells(runner.cell, v)).trace(shapes).lower(lowering_platforms=("cuda",))
+    return len(verified)
+
+
+@pytest.mark.parametrize("law,feedback,cells,engine", [
+    ("pfl1", "continuous", CellSpec(gains=("kp", "kd")), "analytic"),
+    ("pfl1", "zoh", CellSpec(gains=("kp", "kd")), "analytic"),
+    ("pfl2", "continuous", CellSpec(gains=("kp", "alpha")), "analytic"),
+    ("energy", "continuous", CellSpec(gains=("k1", "k3")), "analytic"),
+    ("pfl1", "continuous", CellSpec(gains=("kp",), plant=("m2", "I2")), "analytic"),
+    ("pfl1", "continuous", CellSpec(gains=("kp", "kd")), "mjx"),
+    ("pfl2", "zoh", CellSpec(gains=("kp", "alpha")), "mjx"),
+])
+def test_kernel_lowers_to_a_valid_triton_module(model, monkeypatch, law, feedback, cells, engine):
+    """The kernel lowered for CUDA on this CPU and checked by MLIR's verifier, so that a kernel which
+    only the GPU's compiler would reject fails here (one did: a select of two integer literals
+    under a scalar predicate was typed i1)."""
     with jax.enable_x64(False):  # as the sweeps run it (the conftest turns x64 on; the bug hid under it)
         runner = BatchRunner(model, ControllerConfig.for_law(law, feedback=feedback), cells, duration=0.01, x0=X0,
-                             engine="analytic", kernel="pallas")
+                             engine=engine, kernel="pallas")
         shapes = {n: jax.ShapeDtypeStruct((256,), jnp.float32) for n in cells.names()}
-        jax.jit(lambda v: fused_cells(runner.cell, v)).trace(shapes).lower(lowering_platforms=("cuda",))
-    assert verified == [True]
+        assert lower_for_cuda_and_verify(monkeypatch, runner, shapes) == 1
 
 
 def score_runner(model, kernel, duration, dtype="float32"):
@@ -184,23 +209,9 @@ def test_pallas_kernel_with_every_disturbance_and_the_costs_equals_xla(model):
 
 
 def test_the_disturbed_kernel_lowers_to_a_valid_triton_module(model, monkeypatch):
-    from jax._src.pallas.triton import lowering
-
     from spong_mj.batch import input_dtype
-    from spong_mj.fused import fused_cells
 
-    verified = []
-    lower = lowering.lower_jaxpr_to_triton_module
-
-    def lower_and_verify(*args, **kwargs):
-        result = lower(*args, **kwargs)
-        result.module.operation.verify()
-        verified.append(True)
-        return result
-
-    monkeypatch.setattr(lowering, "lower_jaxpr_to_triton_module", lower_and_verify)
     with jax.enable_x64(False):
         runner, _ = score_runner(model, "pallas", 0.01)
         shapes = {n: jax.ShapeDtypeStruct((256,), input_dtype(n, jnp.float32)) for n in runner.cells.names()}
-        jax.jit(lambda v: fused_cells(runner.cell, v)).trace(shapes).lower(lowering_platforms=("cuda",))
-    assert verified == [True]
+        assert lower_for_cuda_and_verify(monkeypatch, runner, shapes) == 1

@@ -167,7 +167,10 @@ class BatchRunner:
             with jax.ensure_compile_time_eval():
                 eng, plant = make_plant(engine, model, model.params, dtype)
                 controller_plant = make_plant(engine, model, nominal_params, dtype)[1] if own_model else None
-            return (eng, *python_numbers((plant, controller_plant))) if pallas else (eng, plant, controller_plant)
+            if pallas:  # MJX's model and data stay arrays: folded into MJX's flat program (`mjx_flat_terms`)
+                plant, controller_plant = (p if p is None else p._replace(lumped=python_numbers(p.lumped))
+                                           for p in (plant, controller_plant))
+            return eng, plant, controller_plant
         x0_fixed = None if x0 is None else tuple(float(v) for v in np.asarray(x0, float))
         # what the program depends on besides the code and the inputs' shapes (`spong_mj.programs`)
         self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config,
@@ -273,20 +276,21 @@ KERNELS = ("auto", "xla", "pallas")
 
 def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str,
                   fused: bool = True) -> str:
-    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`): auto picks pallas for the
-    analytic engine on a GPU when the batch is one it runs (gains and plant parameters mapped, no sensing,
-    a law whose paths include 'fused')."""
+    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`: maps of gains, and plant parameters
+    with the analytic engine; no sensing; a law whose paths include 'fused').  auto picks pallas for
+    the analytic engine on a GPU when the batch is one the kernel runs."""
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
-    unsupported = [why for why, bad in (("the mjx engine", engine != "analytic"), ("a mapped x0", cells.x0),
+    unsupported = [why for why, bad in (("mapped plant parameters on the mjx engine", engine == "mjx" and cells.plant),
+                                        ("a mapped x0", cells.x0),
                                         ("--obs-noise", noise_sigma > 0), ("--delay", delay > 0),
                                         ("a law without a fused path", not fused))
                    if bad]
     if kernel == "pallas" and unsupported:
-        raise InputError(f"the pallas kernel runs the analytic engine (with spong_mj.disturb disturbances); not with"
-                         f" {', '.join(unsupported)}")
+        raise InputError(f"the pallas kernel runs maps of gains (with spong_mj.disturb disturbances, and plant"
+                         f" parameters on the analytic engine); not with {', '.join(unsupported)}")
     if kernel == "auto":
-        return "pallas" if platform == "gpu" and not unsupported else "xla"
+        return "pallas" if platform == "gpu" and engine == "analytic" and not unsupported else "xla"
     return kernel
 
 

@@ -1,4 +1,4 @@
-"""A batch of analytic-engine rollouts as one fused GPU kernel (Pallas, Triton backend).
+"""A batch of rollouts as one fused GPU kernel (Pallas, Triton backend).
 
 Under XLA, the vmapped rollout's step is split into about ten kernels that pass
 their intermediates through GPU memory at every step; the step is then bound by
@@ -14,7 +14,10 @@ What it runs: cells that map gains, plant parameters and the disturbances of
 `spong_mj.disturb` (scalars per cell; their noise and pulses drawn in the kernel
 from the cell's seed and step, `spong_mj.noise`), not the legacy sensing of
 --obs-noise / --delay (jax.random, an array history); everything else of a cell is a
-compile-time constant.  On CPU the kernel runs in Pallas' interpreter (tests).
+compile-time constant.  The analytic engine and MJX: MJX's terms as their flat
+program (`spong_mj.mjxmodel.mjx_flat_terms`), the model's constants folded in, so
+plant parameters are mapped on the analytic engine only.  On CPU the kernel runs in
+Pallas' interpreter (tests).
 """
 
 from __future__ import annotations
