@@ -99,16 +99,30 @@ def test_pallas_kernel_runs_mjx_as_the_vmapped_rollout(model):
         np.testing.assert_array_equal(out["pallas"][name], value, err_msg=name)
 
 
+def test_pallas_kernel_runs_mjx_with_varied_plants(model):
+    """Plant parameters mapped per cell on MJX in the kernel (each cell's model fields as inputs of MJX's
+    flat program): the same cells as jit(vmap) of MJX's rollout, each cell with its own plant (float64;
+    under vmap the varied fields are inputs whole, in the kernel only their varied components, so the
+    other components are folded and the last bits differ: 2e-12 relative after 2 s)."""
+    names = ("m1", "m2", "l1", "lc2", "I2", "g")
+    nominal = model.params.as_dict()
+    values = {name: nominal[name] * np.linspace(0.9, 1.1, 6)[np.r_[k:6, 0:k]] for k, name in enumerate(names)}
+    cells = CellSpec(gains=("kp",), plant=names)
+    inputs = {"kp": np.full(6, 40.0), **values}
+    out = [BatchRunner(model, ControllerConfig.for_law("pfl1"), cells, duration=2.0, x0=X0, engine="mjx",
+                       dtype="float64", kernel=kernel)(inputs) for kernel in ("xla", "pallas")]
+    for name, value in out[0].items():
+        np.testing.assert_allclose(out[1][name], value, rtol=1e-9, atol=1e-12, err_msg=name)
+    assert len(set(out[1]["peak_torque"].tolist())) == 6, "each cell must see its own plant"
+
+
 def test_kernel_choice():
     gains = CellSpec(gains=("kp",))
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "gpu") == "pallas"
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "cpu") == "xla"
     assert choose_kernel("auto", "analytic", gains, 2, 0.0, "gpu") == "xla"
     assert choose_kernel("auto", "mjx", gains, 0, 0.0, "gpu") == "xla"
-    assert choose_kernel("pallas", "mjx", gains, 0, 0.0, "gpu") == "pallas"
-    assert choose_kernel("pallas", "analytic", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu") == "pallas"
-    with pytest.raises(InputError, match="mapped plant parameters on the mjx engine"):
-        choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu")
+    assert choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu") == "pallas"
     with pytest.raises(InputError, match="a mapped x0"):
         choose_kernel("pallas", "analytic", CellSpec(x0=True), 0, 0.0, "gpu")
     with pytest.raises(InputError, match="unknown"):
@@ -160,6 +174,7 @@ def lower_for_cuda_and_verify(monkeypatch, runner, shapes):
     ("pfl1", "continuous", CellSpec(gains=("kp",), plant=("m2", "I2")), "analytic"),
     ("pfl1", "continuous", CellSpec(gains=("kp", "kd")), "mjx"),
     ("pfl2", "zoh", CellSpec(gains=("kp", "alpha")), "mjx"),
+    ("pfl1", "continuous", CellSpec(gains=("kp",), plant=("m2", "l1", "g")), "mjx"),
 ])
 def test_kernel_lowers_to_a_valid_triton_module(model, monkeypatch, law, feedback, cells, engine):
     """The kernel lowered for CUDA on this CPU and checked by MLIR's verifier, so that a kernel which

@@ -28,6 +28,7 @@ from spong_mj.disturb import NO_DISTURBANCE, VALUE_DEFAULTS, DisturbanceSpec, Di
 from spong_mj.leaderboard import Costs, CostSpec
 from spong_mj.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.metrics import SuccessRule, Verdict
+from spong_mj.mjxmodel import with_component
 from spong_mj.model import AcrobotModel
 from spong_mj.errors import InputError
 from spong_mj.programs import model_digest, program_cache
@@ -58,22 +59,20 @@ def plant_with_params(plant: Plant, model: AcrobotModel, values: Mapping[str, ob
         return plant._replace(lumped=lumped)
     mx = plant.mx
     b1, b2 = (mujoco.mj_name2id(model.mj, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("link1", "link2"))
-    as_f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    updates = {}
+    put = lambda field, index, v: with_component(field, index, v, dtype)  # noqa: E731
     mass, ipos, inertia, pos = mx.body_mass, mx.body_ipos, mx.body_inertia, mx.body_pos
     for body, m, lc, inert in ((b1, "m1", "lc1", "I1"), (b2, "m2", "lc2", "I2")):
         if m in values:
-            mass = mass.at[body].set(as_f(values[m]))
+            mass = put(mass, body, values[m])
         if lc in values:
-            ipos = ipos.at[body, 2].set(-as_f(values[lc]))
+            ipos = put(ipos, (body, 2), -jnp.asarray(values[lc], dtype))
         if inert in values:
-            inertia = inertia.at[body, 1].set(as_f(values[inert]))
+            inertia = put(inertia, (body, 1), values[inert])
     if "l1" in values:
-        pos = pos.at[b2, 2].set(-as_f(values["l1"]))
-    updates.update(body_mass=mass, body_ipos=ipos, body_inertia=inertia, body_pos=pos)
-    mx = mx.replace(**updates)
+        pos = put(pos, (b2, 2), -jnp.asarray(values["l1"], dtype))
+    mx = mx.replace(body_mass=mass, body_ipos=ipos, body_inertia=inertia, body_pos=pos)
     if "g" in values:
-        mx = mx.tree_replace({"opt.gravity": mx.opt.gravity.at[2].set(-as_f(values["g"]))})
+        mx = mx.tree_replace({"opt.gravity": put(mx.opt.gravity, 2, -jnp.asarray(values["g"], dtype))})
     return plant._replace(mx=mx, lumped=lumped)
 
 
@@ -276,19 +275,18 @@ KERNELS = ("auto", "xla", "pallas")
 
 def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str,
                   fused: bool = True) -> str:
-    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`: maps of gains, and plant parameters
-    with the analytic engine; no sensing; a law whose paths include 'fused').  auto picks pallas for
-    the analytic engine on a GPU when the batch is one the kernel runs."""
+    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`: maps of gains and plant parameters, no
+    sensing, a law whose paths include 'fused').  auto picks pallas for the analytic engine on a GPU
+    when the batch is one the kernel runs."""
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
-    unsupported = [why for why, bad in (("mapped plant parameters on the mjx engine", engine == "mjx" and cells.plant),
-                                        ("a mapped x0", cells.x0),
+    unsupported = [why for why, bad in (("a mapped x0", cells.x0),
                                         ("--obs-noise", noise_sigma > 0), ("--delay", delay > 0),
                                         ("a law without a fused path", not fused))
                    if bad]
     if kernel == "pallas" and unsupported:
-        raise InputError(f"the pallas kernel runs maps of gains (with spong_mj.disturb disturbances, and plant"
-                         f" parameters on the analytic engine); not with {', '.join(unsupported)}")
+        raise InputError(f"the pallas kernel runs maps of gains and plant parameters (with spong_mj.disturb"
+                         f" disturbances); not with {', '.join(unsupported)}")
     if kernel == "auto":
         return "pallas" if platform == "gpu" and engine == "analytic" and not unsupported else "xla"
     return kernel

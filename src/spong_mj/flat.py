@@ -61,14 +61,20 @@ class FlatProgram:
         self.n_inputs, self.operations, self.outputs = n_inputs, operations, outputs
 
     def __call__(self, *components) -> list[np.ndarray]:
-        """The outputs on the given input components (arrays of one shape, or traced scalars): object
-        arrays whose elements are the computed arrays, or NumPy scalars where an output is constant."""
+        """The outputs on the given input components (arrays of one shape, or scalars): object arrays whose
+        elements are the computed arrays, or NumPy scalars where an output is constant.  An operation on
+        components of both shapes (constants, or inputs given as scalars) gets its scalars broadcast."""
+        import jax
+
         if len(components) != self.n_inputs:
             raise ValueError(f"this flat program takes {self.n_inputs} components, got {len(components)}")
         values = list(components)
         for op in self.operations:
-            values.append(op.primitive.bind(*[values[a.index] if isinstance(a, Node) else a for a in op.args],
-                                            **op.params))
+            args = [values[a.index] if isinstance(a, Node) else a for a in op.args]
+            shape = max((np.shape(a) for a in args), key=len)
+            if any(np.shape(a) != shape for a in args):
+                args = [jax.lax.broadcast(a, shape) if np.shape(a) != shape else a for a in args]
+            values.append(op.primitive.bind(*args, **op.params))
         return [_map(lambda c: values[c.index] if isinstance(c, Node) else c, out) for out in self.outputs]
 
 

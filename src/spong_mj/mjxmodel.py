@@ -90,9 +90,10 @@ _FLAT_PROGRAMS: collections.OrderedDict = collections.OrderedDict()  # a few rec
 def mjx_flat_terms(mx, dx, x, with_passive: bool = True):
     """`mjx_terms` at x (a `spong_mj.xp.Vec` of four components: scalars under vmap, or a block's
     arrays), evaluated as its flat program (`spong_mj.flat`): MJX's operations on components, the
-    model's constants folded in, so that XLA fuses the terms with the rest of a step.  Leaves of
-    mx and dx that are traced (varied plant parameters, a jitted plant) are inputs of the program.
-    Returns (M as a Vec of row Vecs, h + phi as a Vec)."""
+    model's constants folded in, so that XLA fuses the terms with the rest of a step.  Inputs of the
+    program besides x: leaves of mx and dx that are traced (varied plant parameters under vmap, a
+    jitted plant), and the per-cell components of fields written as `with_component` object arrays
+    (varied plant parameters in the fused kernel).  Returns (M as a Vec of row Vecs, h + phi as a Vec)."""
     import jax
 
     from spong_mj.flat import flatten
@@ -100,25 +101,54 @@ def mjx_flat_terms(mx, dx, x, with_passive: bool = True):
 
     leaves, treedef = jax.tree_util.tree_flatten((mx, dx))
     varying = [i for i, a in enumerate(leaves) if isinstance(a, jax.core.Tracer)]
+    per_cell = [(i, j) for i, a in enumerate(leaves) if _is_components(a)
+                for j, c in enumerate(a.flat) if not isinstance(c, np.generic)]
     dtype = np.dtype(x.dtype)
-    key = (id(mx), id(dx), tuple(varying), dtype.str, with_passive)
+    key = (id(mx), id(dx), tuple(varying), tuple(per_cell), dtype.str, with_passive)
     entry = _FLAT_PROGRAMS.get(key)
     if entry is None or entry[0] is not mx or entry[1] is not dx:
         def terms(state, *values):
             replaced = list(leaves)
             for i, v in zip(varying, values):
                 replaced[i] = v
+            cell_values = dict(zip(per_cell, values[len(varying):]))
+            for i in {i for i, _ in per_cell}:
+                elements = [cell_values.get((i, j), c) for j, c in enumerate(leaves[i].flat)]
+                replaced[i] = jax.numpy.stack(elements).astype(dtype).reshape(leaves[i].shape)
             m, d = treedef.unflatten(replaced)
             return mjx_terms(m, d, state, with_passive=with_passive)
 
         examples = [jax.ShapeDtypeStruct(leaves[i].shape, leaves[i].dtype) for i in varying]
+        examples += [jax.ShapeDtypeStruct((), dtype)] * len(per_cell)
         entry = (mx, dx, flatten(terms, np.zeros(4, dtype), *examples))
         _FLAT_PROGRAMS[key] = entry
         while len(_FLAT_PROGRAMS) > 8:
             _FLAT_PROGRAMS.popitem(last=False)
-    values = [c for i in varying for c in _components(leaves[i])]
+    values = [c for i in varying for c in _components(leaves[i])] + [leaves[i].flat[j] for i, j in per_cell]
     M, bias = entry[2](*(x[..., i] for i in range(4)), *values)
     return Vec(Vec(M[i, j] for j in range(2)) for i in range(2)), Vec(bias[i] for i in range(2))
+
+
+def with_component(field, index, value, dtype):
+    """A model field with field[index] = value (as dtype): a JAX array where value is one number (a cell
+    under vmap); where value is a block of cells (the fused kernel), an object array of the field's
+    components, NumPy scalars but for the block, which `mjx_flat_terms` takes as inputs."""
+    import jax.numpy as jnp
+
+    value = jnp.asarray(value, dtype)
+    if value.ndim == 0 and not _is_components(field):
+        return field.at[index].set(value)
+    if _is_components(field):
+        out = field.copy()
+    else:
+        out = np.empty(np.shape(field), object)
+        out.flat[:] = list(np.asarray(field, dtype).flat)
+    out[index] = value
+    return out
+
+
+def _is_components(a) -> bool:
+    return isinstance(a, np.ndarray) and a.dtype == object
 
 
 def _components(a):
