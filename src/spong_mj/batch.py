@@ -7,7 +7,8 @@ nominal model) and the noise seed.  Everything else (the MJX model, K, S, the
 other gains) is closed over and broadcast.  Varied plant parameters are written
 into the MJX model inside the vmapped function, so vmap gives exactly those
 model fields a batch axis (the in_axes of the model pytree) and leaves the rest
-of the model unbatched.
+of the model unbatched; in the fused kernel (`spong_mj.fused`) they are the per-cell
+components of those fields, inputs of MJX's flat program (`spong_mj.mjxmodel.with_component`).
 """
 
 from __future__ import annotations

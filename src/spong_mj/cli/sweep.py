@@ -131,9 +131,9 @@ def build_parser() -> Parser:
     p.add_argument("--hold-tol", type=positive_float, default=None, help="success: max error after capture (default pi/2)")
     p.add_argument("--engine", choices=ENGINES, default=None, help="mjx (default) or analytic (pure JAX eqs. 1-2)")
     p.add_argument("--kernel", choices=KERNELS, default=None,
-                   help="xla (jit of vmap) or pallas (one fused GPU kernel; mjx: maps of gains only); auto"
-                        " (default): pallas for the analytic engine on a GPU where it applies (no"
-                        " --delay/--obs-noise), else xla")
+                   help="xla (jit of vmap) or pallas (one fused GPU kernel, either engine); auto (default):"
+                        " pallas for the analytic engine on a GPU where it applies (no --delay/--obs-noise),"
+                        " else xla")
     p.add_argument("--dtype", choices=("float32", "float64"), default=None, help="default float32")
     p.add_argument("--chunk", type=positive_int, default=None, help="cells per batch (default: 256 per CPU, 65536 per GPU)")
     p.add_argument("--unroll", type=positive_int, default=None, help="RK4 steps fused per scan iteration (default 1)")
