@@ -14,10 +14,10 @@ What it runs: cells that map gains, plant parameters and the disturbances of
 `spong_mj.disturb` (scalars per cell; their noise and pulses drawn in the kernel
 from the cell's seed and step, `spong_mj.noise`), not the legacy sensing of
 --obs-noise / --delay (jax.random, an array history); everything else of a cell is a
-compile-time constant.  The analytic engine and MJX: MJX's terms as their flat
-program (`spong_mj.mjxmodel.mjx_flat_terms`), the model's constants folded in, so
-plant parameters are mapped on the analytic engine only.  On CPU the kernel runs in
-Pallas' interpreter (tests).
+compile-time constant.  Either engine: MJX's terms run as their flat program
+(`spong_mj.mjxmodel.mjx_flat_terms`), the model's constants folded in and a mapped
+plant parameter's field component an input.  On CPU the kernel runs in Pallas'
+interpreter (tests).
 """
 
 from __future__ import annotations
