@@ -121,7 +121,8 @@ def test_kernel_choice():
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "gpu") == "pallas"
     assert choose_kernel("auto", "analytic", gains, 0, 0.0, "cpu") == "xla"
     assert choose_kernel("auto", "analytic", gains, 2, 0.0, "gpu") == "xla"
-    assert choose_kernel("auto", "mjx", gains, 0, 0.0, "gpu") == "xla"
+    assert choose_kernel("auto", "mjx", gains, 0, 0.0, "gpu") == "pallas"
+    assert choose_kernel("auto", "mjx", gains, 0, 0.0, "cpu") == "xla"
     assert choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu") == "pallas"
     with pytest.raises(InputError, match="a mapped x0"):
         choose_kernel("pallas", "analytic", CellSpec(x0=True), 0, 0.0, "gpu")

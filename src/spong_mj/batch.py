@@ -276,9 +276,9 @@ KERNELS = ("auto", "xla", "pallas")
 
 def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str,
                   fused: bool = True) -> str:
-    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`: maps of gains and plant parameters, no
-    sensing, a law whose paths include 'fused').  auto picks pallas for the analytic engine on a GPU
-    when the batch is one the kernel runs."""
+    """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.fused`: maps of gains and plant parameters on
+    either engine, no sensing, a law whose paths include 'fused').  auto picks pallas on a GPU when the
+    batch is one the kernel runs."""
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
     unsupported = [why for why, bad in (("a mapped x0", cells.x0),
@@ -289,7 +289,7 @@ def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_s
         raise InputError(f"the pallas kernel runs maps of gains and plant parameters (with spong_mj.disturb"
                          f" disturbances); not with {', '.join(unsupported)}")
     if kernel == "auto":
-        return "pallas" if platform == "gpu" and engine == "analytic" and not unsupported else "xla"
+        return "pallas" if platform == "gpu" and not unsupported else "xla"
     return kernel
 
 

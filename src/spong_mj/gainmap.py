@@ -38,7 +38,7 @@ _log = logging.getLogger("spong_mj")
 
 
 def default_chunk(n_cells: int, platform: str, n_devices: int, kernel: str = "xla") -> int:
-    """Cells per batch: 256 per CPU; per GPU 65,536 (MJX), 4M for the fused kernel, which
+    """Cells per batch: 256 per CPU; per GPU 65,536 (XLA), 4M for the fused kernel, which
     needs a few hundred thousand cells to fill a GPU and holds only a few numbers per cell."""
     per_device = 256 if platform not in ("gpu", "cuda", "rocm", "tpu") else (1 << 22 if kernel == "pallas" else 65536)
     return max(1, min(n_cells, per_device * n_devices))

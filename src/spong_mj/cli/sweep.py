@@ -132,10 +132,10 @@ def build_parser() -> Parser:
     p.add_argument("--engine", choices=ENGINES, default=None, help="mjx (default) or analytic (pure JAX eqs. 1-2)")
     p.add_argument("--kernel", choices=KERNELS, default=None,
                    help="xla (jit of vmap) or pallas (one fused GPU kernel, either engine); auto (default):"
-                        " pallas for the analytic engine on a GPU where it applies (no --delay/--obs-noise),"
-                        " else xla")
+                        " pallas on a GPU where it applies (no --delay/--obs-noise), else xla")
     p.add_argument("--dtype", choices=("float32", "float64"), default=None, help="default float32")
-    p.add_argument("--chunk", type=positive_int, default=None, help="cells per batch (default: 256 per CPU, 65536 per GPU)")
+    p.add_argument("--chunk", type=positive_int, default=None,
+                   help="cells per batch (default: 256 per CPU; per GPU 65536, 4194304 in the pallas kernel)")
     p.add_argument("--unroll", type=positive_int, default=None, help="RK4 steps fused per scan iteration (default 1)")
     p.add_argument("--model", type=model_file, metavar="PATH", default=None, help="MJCF (default models/acrobot.xml)")
     p.add_argument("--set", action="append", default=None, metavar="NAME=VALUE", help="model parameter (plant and controller)")
