@@ -60,14 +60,15 @@ def capture_inputs():
     return {"kp": kp.ravel(), "kd": kd.ravel()}
 
 
-@pytest.mark.parametrize("feedback", ["continuous", "zoh"])
-def test_pallas_kernel_equals_the_vmapped_rollout(model, capture_inputs, feedback):
-    """Every verdict field of every cell: the fused kernel (Pallas interpreter) = jit(vmap(rollout))."""
+@pytest.mark.parametrize("engine,feedback", [("analytic", "continuous"), ("analytic", "zoh"), ("mjx", "continuous")])
+def test_pallas_kernel_equals_the_vmapped_rollout(model, capture_inputs, engine, feedback):
+    """Every verdict field of every cell: the fused kernel (Pallas interpreter) = jit(vmap(rollout)); for
+    MJX its terms run in the kernel as their flat program, the model's constants folded in."""
     config = ControllerConfig.for_law("pfl1", feedback=feedback)
     rule = SuccessRule(window=0.5)
     results = {}
     for kernel in ("xla", "pallas"):
-        runner = BatchRunner(model, config, CellSpec(gains=("kp", "kd")), duration=4.0, x0=X0, engine="analytic",
+        runner = BatchRunner(model, config, CellSpec(gains=("kp", "kd")), duration=4.0, x0=X0, engine=engine,
                              dtype="float64", rule=rule, kernel=kernel)
         assert runner.kernel == kernel
         results[kernel] = runner(capture_inputs)
@@ -84,19 +85,6 @@ def test_pallas_kernel_with_varied_plants(model):
                        engine="analytic", dtype="float64", kernel=kernel)(inputs) for kernel in ("xla", "pallas")]
     np.testing.assert_array_equal(out[0]["peak_torque"], out[1]["peak_torque"])
     assert len(set(out[1]["peak_torque"].tolist())) == 6, "each cell must see its own plant"
-
-
-def test_pallas_kernel_runs_mjx_as_the_vmapped_rollout(model):
-    """MJX's terms (its flat program, the model's constants folded in) in the fused kernel: every verdict
-    field of every cell equal to jit(vmap) of MJX's rollout (float64, Pallas interpreter)."""
-    kp, kd = np.meshgrid(np.linspace(20, 60, 16), np.linspace(4, 12, 8))
-    inputs = {"kp": kp.ravel(), "kd": kd.ravel()}
-    out = {kernel: BatchRunner(model, ControllerConfig.for_law("pfl1"), CellSpec(gains=("kp", "kd")), duration=4.0,
-                               x0=X0, engine="mjx", dtype="float64", rule=SuccessRule(window=0.5),
-                               kernel=kernel)(inputs) for kernel in ("xla", "pallas")}
-    assert 0 < out["xla"]["captured"].sum() < len(kp.ravel())
-    for name, value in out["xla"].items():
-        np.testing.assert_array_equal(out["pallas"][name], value, err_msg=name)
 
 
 def test_pallas_kernel_runs_mjx_with_varied_plants(model):

@@ -66,14 +66,14 @@ def plant_with_params(plant: Plant, model: AcrobotModel, values: Mapping[str, ob
         if m in values:
             mass = put(mass, body, values[m])
         if lc in values:
-            ipos = put(ipos, (body, 2), -jnp.asarray(values[lc], dtype))
+            ipos = put(ipos, (body, 2), -values[lc])
         if inert in values:
             inertia = put(inertia, (body, 1), values[inert])
     if "l1" in values:
-        pos = put(pos, (b2, 2), -jnp.asarray(values["l1"], dtype))
+        pos = put(pos, (b2, 2), -values["l1"])
     mx = mx.replace(body_mass=mass, body_ipos=ipos, body_inertia=inertia, body_pos=pos)
     if "g" in values:
-        mx = mx.tree_replace({"opt.gravity": put(mx.opt.gravity, 2, -jnp.asarray(values["g"], dtype))})
+        mx = mx.tree_replace({"opt.gravity": put(mx.opt.gravity, 2, -values["g"])})
     return plant._replace(mx=mx, lumped=lumped)
 
 
