@@ -99,12 +99,12 @@ SWEEP = ["--kp", "40", "--kd", "8", "--duration", "1", "--window", "0.5", "--eng
          "--out", "m.npz"]
 SIM = ["--duration", "0.3"]
 SCOREMAP = ["--kp", "40", "--kd", "8", "--engine", "analytic", "--no-progress", "--out", "m.npz"]
-RENDER = ["--duration", "0.2", "--width", "64", "--height", "48", "--fps", "10", "--no-progress", "--out", "v.png"]
+RENDER = ["--duration", "0.2", "--width", "64", "--height", "48", "--no-progress", "--out", "v.png"]  # a PNG: no --fps
 SCORE = ["--criteria", "delay", "--engine", "analytic", "--out", "s"]
 TUNE = ["--nominal", "--duration", "2.5", "--max-evaluations", "4", "--population", "4", "--no-verify", "--quiet",
         "--engine", "analytic", "--out", "t"]
 VALIDATE = ["--states", "10", "--duration", "0.5"]
-BASIN = ["--grid", "3", "--samples", "10", "--level-samples", "10", "--check", "5", "--duration", "0.5",
+BASIN = ["--grid", "3", "--samples", "10", "--level-samples", "10", "--check", "5", "--duration", "0.5", "--window", "0.2",
          "--engine", "analytic", "--slice", "q1,q2", "--out", "b.npz"]
 ROBUST = ["--vary", "m2=±10:2", "--engine", "analytic", "--out", "r.json"]
 
@@ -250,7 +250,8 @@ def simulate_cases() -> None:
     for flag, values in [("--kp", ["abc", "nan", "inf", "-1", "0", "", "1,2"]), ("--kd", ["nan", "-1"])]:
         for v in values:
             cmd(c, *SIM, flag, v, note=f"{flag} {v!r}")
-    cmd(c, *SIM, "--kp", "1e308", "--kd", "1e308", note="huge gains")
+    cmd(c, *SIM, "--kp", "1e308", "--kd", "1e308", expect="verdict", words=NONFINITE,
+        note="huge gains: finite, but the torque overflows: a non-finite-torque verdict")
     cmd(c, *SIM, "--controller", "pfl2", "--alpha", "nan")
     cmd(c, *SIM, "--controller", "energy", "--k3", "-1")
     cmd(c, *SIM, "--controller", "lqr", "--kp", "40", note="lqr has no kp")
@@ -286,8 +287,9 @@ def simulate_cases() -> None:
         cmd(c, *SIM, "--feedback", "zoh", flag, "-1")
     cmd(c, *SIM, "--feedback", "zoh", "--position-noise", "nan")
     cmd(c, *SIM, "--position-noise", "0.01", note="noise with continuous feedback")
-    for v in ["0", "2"]:
-        cmd(c, *SIM, "--feedback", "zoh", "--torque-response", v)
+    cmd(c, *SIM, "--feedback", "zoh", "--torque-response", "0")
+    cmd(c, *SIM, "--feedback", "zoh", "--torque-response", "2", expect="accept", timeout=accept_time(c),
+        note="k = 2 overshoots, and is a level of the leaderboard's own torque-response criterion (0.1..2)")
     for v in ["-1", "0.0005", "1e9"]:
         cmd(c, *SIM, "--feedback", "zoh", "--delay", v)
     cmd(c, *SIM, "--seed", "5", note="--seed does nothing without noise or pulses")
@@ -671,7 +673,8 @@ def api_cases() -> None:
     api(R + "sm.render(traj, camera='foo', out='x.png')")
     api(R + "sm.render(traj, out='/proc/x.mp4')")
     api(R + "sm.render(traj, start=5, out='x.png')", note="start after the run's end")
-    api(R + "sm.render(traj, width=np.int64(64), height=np.int32(48), out='x.png')", "accept", timeout=T)
+    api("sm.use_offscreen_gl()\n" + R + "sm.render(traj, width=np.int64(64), height=np.int32(48), out='x.png')",
+        "accept", timeout=T, note="NumPy integers as sizes (off-screen GL chosen first, as docs/simulate.md says)")
     S2 = "ds = sm.open_map('map.npz')\nsds = sm.open_map('score.npz')\n"
     api(S2 + "print(sm.compare(ds, sds))", "either", timeout=T, note="a gain map with a score map")
     api(D + "sm.compare(ds, ds.isel(kp=[0]))")
@@ -939,6 +942,10 @@ def law_cases() -> None:
     for law in ["DURATION", "FEEDBACK", "CAPTURE", "DT", "ENGINE", "X0"]:
         for command, engine in [("sweep", ""), ("simulate", "mujoco"), ("tune", ""), ("score", "")]:
             if law in ("DT", "ENGINE", "X0") and (command != "simulate" or law == "ENGINE"):
+                continue
+            if law == "DURATION" and command == "score":  # score has no duration: the profile fixes the run
+                add("law", law_command(command, law, engine), "accept", timeout=T,
+                    note="a gain named duration: not an option of score (its profile fixes the run's length)")
                 continue
             add("law", law_command(command, law, engine), note=f"a gain named like an option ({law.lower()})")
     for command, engine in everywhere:
@@ -1226,7 +1233,7 @@ def main(argv=None) -> int:
     env.update(PYTHONDONTWRITEBYTECODE="1", SPONG_MJ_COMPILE_CACHE=str(fixtures_root / "jax_cache"),
                SPONG_MJ_NATIVE_CACHE=str(fixtures_root / "native_cache"), MPLCONFIGDIR=str(fixtures_root / "mpl"),
                PYTHONUNBUFFERED="1")
-    env.pop("PYTHONPATH", None)
+    # A PYTHONPATH of the caller's is kept: `PYTHONPATH=CLONE/src python bench/fuzz_inputs.py` fuzzes a clone's code.
     t0 = time.monotonic()
     git_before = git_status()
     fixtures = make_fixtures(fixtures_root, env, args.new_fixtures)

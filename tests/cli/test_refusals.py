@@ -30,9 +30,9 @@ SIM = ["--duration", "0.3"]
 SCORE = ["--criteria", "delay", "--engine", "analytic", "--out", "s"]
 TUNE = ["--nominal", "--duration", "2.5", "--max-evaluations", "4", "--population", "4", "--no-verify", "--quiet",
         "--engine", "analytic", "--out", "t"]
-BASIN = ["--grid", "3", "--samples", "10", "--level-samples", "10", "--check", "5", "--duration", "0.5",
+BASIN = ["--grid", "3", "--samples", "10", "--level-samples", "10", "--check", "5", "--duration", "0.5", "--window", "0.2",
          "--engine", "analytic", "--slice", "q1,q2", "--out", "b.npz"]
-RENDER = ["--duration", "0.2", "--width", "64", "--height", "48", "--fps", "10", "--no-progress", "--out", "v.png"]
+RENDER = ["--duration", "0.2", "--width", "64", "--height", "48", "--no-progress", "--out", "v.png"]  # a PNG: no --fps
 NONFINITE = ("non-finite", "nonfinite", "not finite")
 
 LAWS = '''\
@@ -131,6 +131,7 @@ def files(tmp_path_factory):
     (work / "refusal_laws.py").write_text(LAWS)
     (work / "refusal_zero.py").write_text("x = 1 / 0\n")
     (work / "refusal_syntax.py").write_text("def broken(:\n    pass\n")
+    (work / "refusal_exit.py").write_text("import sys\nsys.exit(0)\n")
     sys.path.insert(0, str(work))
     yield work
     sys.path.remove(str(work))
@@ -232,6 +233,30 @@ REFUSED = {
     "simulate-out-txt": ("simulate", [*SIM, "--out", "x.txt"], ["x.txt"]),
     "sweep-show-nan-axis": ("sweep", ["--show", "nanaxis.npz"], ["axis kp holds nan"]),
     "sweep-compare-nan-axis": ("sweep", ["--compare", "map.npz", "nanaxis.npz"], ["axis kp holds nan"]),
+    "sweep-compare-score-maps": ("sweep", ["--compare", "score.npz", "map.npz"], ["score map"]),
+    # flags that do nothing in the combination given (item 5)
+    "simulate-lqr-no-switch": ("simulate", [*SIM, "--controller", "lqr", "--no-switch"], ["no switch"]),
+    "simulate-release-without-switch": ("simulate", [*SIM, "--no-switch", "--release", "50"],
+                                        ["--release 50", "the switch is off"]),
+    "simulate-lqr-release": ("simulate", [*SIM, "--controller", "lqr", "--release", "50"], ["--release 50"]),
+    "simulate-seed-without-noise": ("simulate", [*SIM, "--seed", "5"], ["--seed 5 has no effect"]),
+    "simulate-delay-past-the-run": ("simulate", [*SIM, "--feedback", "zoh", "--delay", "1e9"],
+                                    ["--delay 1e+09 s must be shorter than the run (--duration 0.3 s)"]),
+    "simulate-past-the-memory": ("simulate", ["--duration", "1", "--dt", "1e-9", "--engine", "analytic"],
+                                 ["--duration 1 s", "memory"]),
+    "render-fps-with-png": ("render", [*RENDER, "--fps", "1e9"], ["--fps", "PNG"]),
+    "figures-out-an-image": ("figures", ["--only", "fig2", "--out", "x.png"], ["x.png", "folder"]),
+    "basin-one-slice-twice": ("basin", [*BASIN, "--slice", "q1,q2"], ["q1,q2 is given twice"]),
+    "basin-grid-1": ("basin", [*BASIN, "--grid", "1"], ["--grid must be a whole number >= 2"]),
+    "basin-window-0": ("basin", [*BASIN, "--window", "0"], ["--window 0 s must be > 0"]),
+    "basin-window-past-the-run": ("basin", [*BASIN, "--window", "2"], ["--window 2 s", "(--duration 0.5 s)"]),
+    "basin-rho-sweep-empty": ("basin", [*BASIN, "--rho-sweep", ""], ["--rho-sweep"]),
+    "robustness-duration-without-controller": ("robustness", ["--vary", "m2=±10:2", "--engine", "analytic", "--out",
+                                                              "r.json", "--duration", "5"], ["--duration", "--controller"]),
+    "tune-max-evaluations-1e12": ("tune", [*TUNE, "--max-evaluations", "1e12"], ["--max-evaluations 1,000,000,000,000"]),
+    "tune-out-a-file-name": ("tune", [*TUNE[:-2], "--out", "x.json"], ["--out x.json", "folder"]),
+    "tune-range-overflows": ("tune", [*TUNE, "--kd", "8", "--range", "kp=1e-300:1e300"], ["overflows"]),
+    "law-sys-exit-at-import": ("simulate", ["--controller", "refusal_exit:X", *SIM], ["called sys.exit(0)"]),
 }
 
 
@@ -265,6 +290,8 @@ def test_a_score_map_opens_or_is_refused_by_kind(case, work):
 @pytest.mark.parametrize("command, args", [
     ("simulate", ["--controller", "refusal_laws:NAN", *SIM]),
     ("sweep", ["--controller", "refusal_laws:NAN", *TINY[4:]]),
+    ("score", ["--controller", "refusal_laws:NAN", *SCORE]),
+    ("tune", ["--controller", "refusal_laws:NAN", *TUNE]),
 ])
 def test_a_nan_torque_ends_with_a_verdict_that_says_so(command, args, work):
     proc = in_process(command, args, work)
@@ -294,6 +321,23 @@ API = {  # name: (call(sm, ds), words)
                                                                          engine="analytic"), ["lengths"]),
     "rank_robustness-plants-name": (lambda sm, ds: sm.rank_robustness(plants={"mass": [1.0]}, engine="analytic"),
                                     ["mass"]),
+    "rank_robustness-duration-without-controller": (lambda sm, ds: sm.rank_robustness(duration=5.0),
+                                                    ["duration", "controller"]),
+    "simulate-steps-past-the-bound": (lambda sm, ds: sm.simulate("pfl1", duration=1.0, dt=1e-9),
+                                      ["1e+09 steps per rollout: at most 100,000,000"]),
+    "score-criteria-empty": (lambda sm, ds: sm.score("pfl1", criteria=[]), ["criteria is empty"]),
+    "score_cards-criteria-empty": (lambda sm, ds: sm.score_cards(criteria=()), ["criteria is empty"]),
+    "score_cards-settings-not-triples": (lambda sm, ds: sm.score_cards(settings=[("a",)]), ["(label, law, gains)"]),
+    "score_cards-settings-text": (lambda sm, ds: sm.score_cards(settings="abc"), ["'abc'"]),
+    "score_cards-settings-empty": (lambda sm, ds: sm.score_cards(settings=[]), ["settings is empty"]),
+    "render-text": (lambda sm, ds: sm.render("abc"), ["'abc'"]),
+    "summary-none": (lambda sm, ds: sm.summary(None), ["summary", "None"]),
+    "summary-score-map": (lambda sm, ds: sm.summary(sm.open_map("score.npz")), ["score map", "score_map_summary"]),
+    "verify_map-none": (lambda sm, ds: sm.verify_map(None, 1), ["verify_map", "None"]),
+    "verify_map-score-map": (lambda sm, ds: sm.verify_map(sm.open_map("score.npz"), 2), ["score map"]),
+    "compare_maps-score-map": (lambda sm, ds: sm.compare_maps(ds, sm.open_map("score.npz")), ["score map"]),
+    "law-option-default-not-a-choice": (lambda sm, ds: sm.Option("shape", "z", ("a", "b")), ["'z'", "a, b"]),
+    "controller-lqr-no-switch": (lambda sm, ds: sm.ControllerConfig("lqr", switch=False), ["'lqr'", "no switch"]),
 }
 
 
@@ -317,6 +361,15 @@ def test_the_api_refuses_with_one_line_input_error(case, work, ds, monkeypatch):
     assert len(message.strip().splitlines()) == 1, message
     assert all(word in message for word in words), message
     assert snapshot(work) == before, f"{case}: wrote a file"
+
+
+def test_numpy_float32_times_are_the_numbers_written():
+    """np.float32(0.001) is 0.0010000000475 as a double: taken as the 0.001 its user wrote (not refused as a step
+    that does not divide 0.2 s), and stored as a Python float."""
+    import spong_mj as sm
+
+    traj = sm.simulate("pfl1", duration=np.float64(0.2), dt=np.float32(0.001))
+    assert traj.meta["dt"] == 0.001 and type(traj.meta["dt"]) is float and len(traj.t) == 201
 
 
 @pytest.mark.parametrize("kp", [np.float32(40.0), np.int64(40), np.float64(40.0)])

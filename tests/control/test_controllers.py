@@ -79,7 +79,7 @@ def test_supervisor_switches_on_capture_and_optionally_releases(params):
     assert next_mode(BALANCE, far, law, gains, nom) == SWING  # released
     never = compile_controller(cfg.replace(capture=Capture(level=30.0)), params)
     assert next_mode(BALANCE, far, *never) == BALANCE
-    off = compile_controller(cfg.replace(switch=False), params)
+    off = compile_controller(cfg.replace(switch=False, capture=Capture(level=30.0)), params)
     assert next_mode(SWING, near, *off) == SWING
     box = compile_controller(cfg.replace(capture=Capture(kind="box", angle=0.05, rate=0.5)), params)
     assert next_mode(SWING, near, *box) == BALANCE

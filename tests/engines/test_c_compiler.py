@@ -18,11 +18,12 @@ from spong_mj.control.metrics import DIVERGED, SuccessRule
 from spong_mj.control.supervisor import ControllerConfig, compile_controller
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
+from spong_mj.core.steps import steps_for
 from spong_mj.engines import mujoco_c as cloop
 from spong_mj.engines._compile import c_compiler as native
 from spong_mj.engines._compile.c_emitter import C_FAULTS, C_PRELUDE, NoCForm, c_function
 from spong_mj.engines._compile.tracer import external, scalar_program
-from spong_mj.engines.rollout import simulate, steps_for
+from spong_mj.engines.rollout import simulate
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
 from model_edits import odd_motor, springs_and_dampers, variant  # noqa: E402

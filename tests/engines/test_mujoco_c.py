@@ -15,6 +15,7 @@ from spong_mj.control import supervisor as controllers
 from spong_mj.control.metrics import DIVERGED, SuccessRule, Verdict
 from spong_mj.control.supervisor import Capture, ControllerConfig, compile_controller
 from spong_mj.core.namespace import VEC, Vec, as_vec, namespace
+from spong_mj.core.steps import steps_for
 from spong_mj.engines import mujoco_c as cloop
 from spong_mj.engines._compile.tracer import TRACE, external, scalar_program
 from spong_mj.engines.mjx_terms import (
@@ -25,7 +26,7 @@ from spong_mj.engines.mjx_terms import (
     mujoco_accelerations,
     set_state,
 )
-from spong_mj.engines.rollout import simulate, steps_for
+from spong_mj.engines.rollout import simulate
 from spong_mj.model import analytic
 from spong_mj.model.coords import mujoco_to_paper, paper_to_mujoco
 

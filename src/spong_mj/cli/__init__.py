@@ -219,7 +219,11 @@ def disturbances_from_args(args):
         given["pulses"] = Pulses()
     if args.seed is not None:
         given["seed"] = args.seed
-    return Disturbances(**given) if given else None
+    disturbances = Disturbances(**given) if given else None
+    if args.seed is not None and not disturbances.random:
+        raise InputError(f"--seed {args.seed} has no effect: nothing is random without --position-noise,"
+                         " --velocity-noise, --torque-noise or --pulses")
+    return disturbances
 
 
 CONTROLLER_HELP = ("pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"

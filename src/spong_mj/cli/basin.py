@@ -110,9 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     check_sample_counts(grid=args.grid, n_slices=len(slices), samples=args.samples, level_samples=args.level_samples,
                         check=args.check)
     rhos = None
-    if args.rho_sweep_grid is not None and not args.rho_sweep:
+    if args.rho_sweep_grid is not None and args.rho_sweep is None:
         raise InputError("--rho-sweep-grid gives the axes of the --rho-sweep map: give --rho-sweep too")
-    if args.rho_sweep:
+    if args.rho_sweep is not None:
         rhos = parse_axis(args.rho_sweep, "rho-sweep")
         if min(rhos) <= 0:
             raise InputError("--rho-sweep levels must be > 0")

@@ -33,6 +33,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     use_compile_cache(not args.no_compile_cache)
     names = list(FIGURES) if args.only is None else list(parse_names(args.only, "--only", FIGURES, "figure"))
     out = Path(args.out)
+    if out.suffix.lower() in (".png", ".pdf", ".svg", ".jpg", ".jpeg") and not out.is_dir():
+        raise InputError(f"--out {out} looks like an image file: --out is the folder the figures are written into"
+                         " (each as NAME.png)")
     import jax
 
     jax.config.update("jax_enable_x64", True)

@@ -36,7 +36,17 @@ from spong_mj.cli import (
 )
 from spong_mj.cli.parsing import parse_state
 from spong_mj.core.errors import InputError
-from spong_mj.viz.video import GL_HELP, Run, check_outputs, check_view, frame_times, headline, render, use_offscreen_gl
+from spong_mj.viz.video import (
+    DEFAULT_FPS,
+    GL_HELP,
+    Run,
+    check_outputs,
+    check_view,
+    frame_times,
+    headline,
+    render,
+    use_offscreen_gl,
+)
 
 # MuJoCo sets up its OpenGL platform when it is first imported: main() chooses it first, so the
 # modules that import MuJoCo are imported inside the functions below.
@@ -234,7 +244,7 @@ def build_parser() -> Parser:
     v.add_argument("--start", type=nonnegative_float, default=0.0, help="time of the first frame [s] (default 0)")
     v.add_argument("--width", type=positive_int, default=640, help="pixels, per panel (default 640)")
     v.add_argument("--height", type=positive_int, default=480, help="pixels (default 480)")
-    v.add_argument("--fps", type=positive_float, default=30.0, help="frames per second of video (default 30)")
+    v.add_argument("--fps", type=positive_float, default=None, help=f"frames per second of video (default {DEFAULT_FPS:g})")
     v.add_argument("--camera", default="side", help="a camera of the model: side (default), or close (the upper half)")
     v.add_argument("--out", metavar="FILE", help="FILE.mp4, FILE.gif, or FILE.png (one frame, at --start);"
                                                  " default runs/<controller or input name>.mp4")
@@ -280,6 +290,9 @@ def check_args(args) -> list[Path]:
     out = Path(args.out or default_out(args))
     if args.gif and out.suffix.lower() != ".mp4":
         raise InputError(f"--gif writes a GIF beside an .mp4 --out; --out {out} is {'a GIF already' if out.suffix.lower() == '.gif' else 'not a video'}")
+    if out.suffix.lower() == ".png" and args.fps is not None:
+        raise InputError(f"--fps {args.fps:g}: a PNG is one frame (at --start); --fps is for an .mp4 or .gif --out")
+    args.fps = DEFAULT_FPS if args.fps is None else args.fps
     gif = [out.with_suffix(".gif")] if args.gif else []
     return check_outputs([out] + gif, args.width, args.height)
 

@@ -50,8 +50,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="add a candidate: a law (built-in name or MODULE:NAME, a law of your own) with --gain values")
     parser.add_argument("--gain", action="append", default=None, metavar="NAME=VALUE",
                         help="a gain of --controller's law (repeatable; default: the law's documented values)")
-    parser.add_argument("--duration", type=positive_float, default=20.0,
-                        help="seconds per rollout of --controller's candidate (default 20)")
+    parser.add_argument("--duration", type=positive_float, default=None,
+                        help=f"seconds per rollout of --controller's candidate (default {robustness.CONTROLLER_DURATION:g})")
     parser.add_argument("--out", default="runs/robustness.json",
                         help="JSON report (default runs/robustness.json; `make robustness` writes the committed"
                              " sweeps/robustness.json)")

@@ -56,7 +56,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.set_defaults(engine="analytic")
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
-    from spong_mj.studies.scores.cards import card_paths, card_table, default_settings, plot_card, score_cards
+    from spong_mj.studies.scores.cards import (
+        SCORE_KEYWORDS,
+        card_paths,
+        card_table,
+        default_settings,
+        nonfinite_note,
+        plot_card,
+        score_cards,
+    )
 
     criteria = parse_names(args.criteria, "--criteria", CRITERIA, "criterion")
     if not 0 <= args.seed < 2**32:
@@ -71,7 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_swing_up(law)
         gains = law_settings(args, law)
         config = ControllerConfig(law, **gains)
-        check_law_for(law, (args.engine,), options=dict(config.options))  # before the work is announced
+        check_law_for(law, (args.engine,), reserved=SCORE_KEYWORDS, options=dict(config.options))  # before the work
         settings = [(f"{law.name} ({', '.join(f'{k} {v:g}' for k, v in dict(config.values).items())})", law, gains)]
     else:
         from spong_mj.cli import law_values
@@ -103,6 +111,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{leaderboard.VERSION}; profile {args.profile}: dt {st['dt']:g} s, {st['duration']:g} s,"
               f" |tau| <= {st['torque_limit']:g} N m, {args.engine} engine, seed {args.seed}")
         print(card_table(cards))
+        for note in filter(None, map(nonfinite_note, cards)):
+            print(note)
         print(f"wall {time.perf_counter() - t0:.1f} s for {len(cards)} setting(s), {cards[0].run['rollouts']} runs each")
         print(f"wrote {len(written)} files under {out}/")
     return 0

@@ -28,7 +28,8 @@ from spong_mj.cli import (
 from spong_mj.cli.parsing import parse_state
 from spong_mj.control.metrics import NONFINITE_TORQUE, SuccessRule
 from spong_mj.core.files import check_writable
-from spong_mj.engines.rollout import ENGINES, Trajectory, simulate
+from spong_mj.core.steps import steps_for
+from spong_mj.engines.rollout import ENGINES, Trajectory, check_scan_steps, simulate
 from spong_mj.engines.simulation import SIMULATE_RESERVED, check_law_for
 from spong_mj.maps.files import save_trajectory
 
@@ -119,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         import jax
 
         jax.config.update("jax_enable_x64", True)
+    check_scan_steps(args.engine, steps_for(args.duration, args.dt))  # before it is announced
     announce_run(model, config, x0, args.duration, args.dt, args.engine)
     traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule(),
                     controller_model=nominal, disturbances=disturbances)

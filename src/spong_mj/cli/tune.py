@@ -136,6 +136,9 @@ def summary(result) -> str:
                     for d in c.space]),
              f"best {c.objective} = {num(result.value)}; plants captured {pct(result.capture_rate)}, mean time to"
              f" capture {num(result.mean_time, ' s')}, median peak |tau| {num(result.peak_torque, ' N m')}"]
+    if result.nonfinite_torque_evaluations:
+        lines.append(f"{result.nonfinite_torque_evaluations} of {result.evaluations} evaluated settings had runs stopped"
+                     " on a NON-FINITE TORQUE (NaN or inf) of the law; those runs count as failures")
     if not result.feasible:
         lines.append(f"NO evaluated setting captured at least {pct(c.min_capture_rate)} of the plants")
     v = result.verification

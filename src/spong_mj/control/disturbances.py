@@ -173,6 +173,11 @@ class Disturbances:
                                  self.delay_steps(dt), 1.0 if self.pulses else 0.0, self.seed)
 
     @property
+    def random(self) -> bool:
+        """Whether anything of these disturbances is drawn from the seed (noise or pulses)."""
+        return bool(self.position_noise or self.velocity_noise or self.torque_noise or self.pulses)
+
+    @property
     def active(self) -> bool:
         return self != Disturbances(seed=self.seed)
 
@@ -183,6 +188,13 @@ def delay_steps(delay: float, dt: float) -> int:
     if abs(n * dt - delay) > 1e-9 * max(1.0, delay):
         raise InputError(f"delay {delay:g} s must be a whole number of steps of dt {dt:g} s", options=("delay",))
     return int(n)
+
+
+def check_delay(delay: float, dt: float, duration: float) -> None:
+    """Refuse a measurement delay [s] that is not whole steps of dt or not shorter than the run."""
+    if delay_steps(delay, dt) >= round(duration / dt):
+        raise InputError(f"delay {delay:g} s must be shorter than the run (duration {duration:g} s)",
+                         options=("delay", "duration"))
 
 
 def _finite(v) -> bool:

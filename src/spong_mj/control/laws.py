@@ -105,6 +105,18 @@ class Option:
     choices: tuple[str, ...]
     doc: str = ""
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name.isidentifier()):
+            raise InputError(f"option name {self.name!r} must be a Python identifier")
+        if isinstance(self.choices, str) or not self.choices or not all(isinstance(c, str) for c in self.choices):
+            raise InputError(f"option {self.name}: choices must be a non-empty tuple of strings, got {self.choices!r}")
+        object.__setattr__(self, "choices", tuple(self.choices))
+        if len(set(self.choices)) != len(self.choices):
+            raise InputError(f"option {self.name}: choices {self.choices!r} name a choice twice")
+        if self.default not in self.choices:
+            raise InputError(f"option {self.name}: default {self.default!r} is not one of its choices"
+                             f" ({', '.join(self.choices)})")
+
     def check(self, value) -> str:
         if value not in self.choices:
             raise InputError(f"{self.name} {value!r} unknown; allowed: {', '.join(self.choices)}")
@@ -320,6 +332,9 @@ def resolve_law(spec: "str | Law") -> Law:
         raise InputError(f"controller {spec!r}: cannot import module {module_name!r} ({exc})") from None
     except Exception as exc:  # noqa: BLE001  whatever the module raises as it is imported, in one line
         raise InputError(f"controller {spec!r}: cannot import module {module_name!r} ({_import_error(exc)})") from None
+    except SystemExit as exc:  # sys.exit() at import: not the run's exit status
+        raise InputError(f"controller {spec!r}: module {module_name!r} called sys.exit({exc.code!r}) as it was"
+                         f" imported ({_import_error(exc)}): a law module must only define laws") from None
     obj = getattr(module, attr, None)
     if obj is None:
         raise InputError(f"controller {spec!r}: module {module_name!r} has no attribute {attr!r}")
@@ -328,7 +343,7 @@ def resolve_law(spec: "str | Law") -> Law:
     return obj
 
 
-def _import_error(exc: Exception) -> str:
+def _import_error(exc: BaseException) -> str:
     """'ZeroDivisionError: division by zero at mylaws.py:3': the error and where in the module's code it arose."""
     if isinstance(exc, SyntaxError):
         return f"SyntaxError: {exc.msg} at {os.path.basename(exc.filename or '?')}:{exc.lineno}"

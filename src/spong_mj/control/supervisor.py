@@ -126,6 +126,11 @@ class ControllerConfig:
         capture = Capture() if capture is None else capture
         if not isinstance(capture, Capture):
             raise InputError(f"capture must be a Capture, got {capture!r}")
+        if resolved.balance_only and not switch:
+            raise InputError(f"law {resolved.name!r} balances from the start and has no switch to turn off")
+        if (resolved.balance_only or not switch) and math.isfinite(capture.release):
+            why = f"law {resolved.name!r} never leaves balance mode" if resolved.balance_only else "the switch is off"
+            raise InputError(f"release {capture.release:g} has no effect: {why}", options=("release",))
         for name, value in (("law", resolved), ("values", tuple(numbers.items())), ("options", tuple(options.items())),
                             ("capture", capture), ("switch", bool(switch)), ("torque_limit", float(torque_limit)),
                             ("feedback", feedback), ("spec", law_spec(resolved, law))):

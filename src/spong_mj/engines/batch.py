@@ -31,6 +31,7 @@ from spong_mj.control.metrics import SuccessRule, Verdict
 from spong_mj.control.supervisor import ControllerConfig, compile_controller, with_values
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import Vec
+from spong_mj.core.steps import steps_for
 from spong_mj.engines._compile.programs import model_digest, program_cache
 from spong_mj.engines.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.engines.mjx_model import with_component
@@ -41,7 +42,6 @@ from spong_mj.engines.rollout import (
     check_dtype,
     make_plant,
     rollout,
-    steps_for,
 )
 from spong_mj.model.mjcf import AcrobotModel
 from spong_mj.model.params import PLANT_AXES, AcrobotParams, lumped_constants

@@ -1,6 +1,5 @@
-"""Closed-loop rollouts: a lax loop on MJX or the analytic model, and an mj_step loop on MuJoCo C.
-
-The JAX rollout also runs inside one fused GPU kernel (`spong_mj.engines.fused`).
+"""Closed-loop rollouts: a lax loop on MJX or the analytic model (also inside one fused GPU kernel,
+`spong_mj.engines.fused`), and an mj_step loop on MuJoCo C.
 
 Both integrate with classic RK4 at a fixed dt and apply the supervised elbow
 torque of `spong_mj.control.supervisor`, computed from the simulator's own mass matrix
@@ -22,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import operator
 from typing import NamedTuple
 
@@ -46,6 +44,7 @@ from spong_mj.control.supervisor import (
 from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import VEC, Vec, as_vec, namespace
+from spong_mj.core.steps import steps_for
 from spong_mj.engines.mjx_model import import_mjx, mjx_flat_terms, put_mjx
 from spong_mj.engines.mjx_terms import has_passive_forces
 from spong_mj.engines.tableau import STAGE_OFFSET, STAGE_WEIGHT
@@ -321,24 +320,22 @@ class Trajectory:
         return self.t[idx]
 
 
-def steps_for(duration: float, dt: float) -> int:
-    given_duration, given_dt = duration, dt
-    duration, dt = real_number(duration), real_number(dt)  # NumPy scalars and 0-d arrays too
-    if not (duration is not None and math.isfinite(duration) and duration > 0):
-        raise InputError(f"duration must be a finite number > 0 s, got {given_duration!r}")
-    if not (dt is not None and math.isfinite(dt) and dt > 0):
-        raise InputError(f"dt must be a finite number > 0 s, got {given_dt!r}")
-    n = int(round(duration / dt))
-    if n < 1 or abs(n * dt - duration) > 1e-9 * max(1.0, duration):
-        raise InputError(f"duration {duration:g} s must be a whole multiple of dt {dt:g} s")
-    return n
-
-
 def check_state(x0, name: str = "x0") -> np.ndarray:
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (4,) or not np.all(np.isfinite(x0)):
         raise InputError(f"{name} must be 4 finite numbers (q1, q2, dq1, dq2), got {x0.tolist()}")
     return x0
+
+
+SCAN_STEPS_CPU = 1_000_000  # a JAX engine's single run on a CPU: about a minute at most (MJX ~15,000 steps/s)
+
+
+def check_scan_steps(engine: str, n_steps: int) -> None:
+    """Refuse a single JAX-engine run ('mjx', 'analytic') of more than SCAN_STEPS_CPU steps on a CPU."""
+    if engine != "mujoco" and n_steps > SCAN_STEPS_CPU and jax.default_backend() == "cpu":
+        raise InputError(f"engine {engine!r}: {n_steps:,} steps in one compiled scan, with no progress, at 10^4-10^5 steps/s"
+                         f" on a CPU: at most {SCAN_STEPS_CPU:,} here (a larger dt, a shorter duration, or engine"
+                         " 'mujoco', MuJoCo C)", options=("engine", "dt", "duration"))
 
 
 def simulate(
@@ -359,6 +356,9 @@ def simulate(
     if engine not in ENGINES:
         raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
     n_steps = steps_for(duration, dt)
+    duration, dt = float(real_number(duration)), float(real_number(dt))  # NumPy scalars as Python floats
+    if disturbances is not None:
+        disturb.check_delay(disturbances.delay, dt, duration)
     x0 = check_state(x0)
     own_model = controller_model is not None and controller_model is not model
     ctrl_params = controller_model.params if own_model else model.params
@@ -382,6 +382,7 @@ def simulate(
                                                               disturbances, controller_model if own_model else None)
         meta["dtype"], meta["path"] = "float64", path
     else:
+        check_scan_steps(engine, n_steps)
         check_law(config.law, paths=("jax",), options=dict(config.options))
         dtype = check_dtype(dtype or (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32))
         eng, plant = make_plant(engine, model, model.params, dtype)

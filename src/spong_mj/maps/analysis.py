@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Callable
 
 import numpy as np
@@ -13,6 +14,17 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.records import Record
 from spong_mj.maps.files import map_axes, open_map
 from spong_mj.model.params import PLANT_AXES
+
+
+def check_gain_map(ds, who: str, instead: str = ""):
+    """Refuse what is not a gain map of capture verdicts: not a Dataset (None, a path: open_map it first), or a
+    score map (leaderboard scores; `instead`: what to use for it)."""
+    if not (hasattr(ds, "attrs") and hasattr(ds, "data_vars")):
+        raise InputError(f"expected a gain map (an xarray Dataset from gain_map or open_map), got {ds!r:.60}",
+                         context=who)
+    if ds.attrs.get("kind") == "score map":
+        raise InputError(f"this is a score map (leaderboard scores, not capture verdicts){instead}", context=who)
+    return ds
 
 
 def gain_axis_names(ds) -> list[str]:
@@ -41,6 +53,7 @@ def best_cells(ds) -> list[tuple[str, dict, float]]:
 
 def summary(ds) -> str:
     """A few lines: what was mapped, how much was captured, the best cells, the timing."""
+    check_gain_map(ds, "summary", "; its summary: spong_mj.studies.scores.maps.score_map_summary(ds)")
     meta = ds.attrs
     cap = ds["captured"].values
     n = cap.size
@@ -132,6 +145,7 @@ def verify_map(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], N
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise InputError(f"verify: the number of cells must be a whole number >= 0, got {n!r}")
+    check_gain_map(ds, "verify_map", ": there are no verdicts to re-simulate")
     config = config or config_from_meta(ds.attrs)
     nominal = load_model(config.model, dict(config.set))
     names = map_axes(ds)
@@ -175,7 +189,8 @@ def on_boundary(captured: np.ndarray, idx: tuple, n_gain: int) -> bool:
 def compare_maps(a, b) -> str:
     """Cell-by-cell agreement of two maps over the same axes (Datasets or paths), as one line."""
     path_a, path_b = (str(m) if not hasattr(m, "attrs") else "in memory" for m in (a, b))
-    a, b = (open_map(m) if not hasattr(m, "attrs") else m for m in (a, b))
+    a, b = (check_gain_map(open_map(m) if isinstance(m, (str, os.PathLike)) else m, "compare_maps",
+                           ": compare_maps compares capture verdicts") for m in (a, b))
     axes_a, axes_b = map_axes(a), map_axes(b)
     if axes_a != axes_b:
         raise InputError(f"{path_a} and {path_b} have different axes ({', '.join(axes_a)} vs {', '.join(axes_b)})")

@@ -11,15 +11,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from spong_mj.control.disturbances import delay_steps
+from spong_mj.control.disturbances import check_delay, delay_steps
 from spong_mj.control.laws import Law, builtin_numbers, describe_parameters, law_spec, resolve_law
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, Capture, ControllerConfig
 from spong_mj.core.checks import real_number, real_or_same
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import check_declared, declared, option
+from spong_mj.core.steps import steps_for
 from spong_mj.engines.batch import KERNELS
-from spong_mj.engines.rollout import steps_for
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.model.params import PARAM_DOCS, PLANT_AXES
 
@@ -27,7 +27,6 @@ ENGINES = ("mjx", "analytic")
 DTYPES = ("float32", "float64")
 DEFAULT_X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)  # paper coordinates: 0.1 rad from the hanging rest
 MAX_UNROLL = 64  # --unroll 2 compiled the large MJX map 1.8x longer than 1 (bench/README.md)
-MAX_STEPS = 10**8  # per rollout: 20 s at dt 0.2 us; at a CPU's ~1e7 steps/s, about 10 s for one cell
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -119,18 +118,15 @@ class SweepConfig:
         for pick in (min, max):
             self.controller_config({n: pick(v) for n, v in self.gain_axes().items()})
         self.rule()
-        n_steps = steps_for(self.duration, self.dt)
-        if n_steps > MAX_STEPS:
-            raise InputError(f"duration {self.duration:g} s at dt {self.dt:g} s is {n_steps:.3g} steps per rollout:"
-                             f" at most {MAX_STEPS:,} (a larger dt or a shorter duration)",
-                             options=("duration", "dt"))
+        steps_for(self.duration, self.dt)  # whole steps of dt, at most MAX_STEPS
         if self.window > self.duration:
             raise InputError(f"window {self.window:g} s is longer than the run (duration {self.duration:g} s):"
                              " no cell could be captured", options=("window", "duration"))
         object.__setattr__(self, "delay", float(self.delay))  # one spelling in the config's JSON
-        if self.delay_steps() >= n_steps:
-            raise InputError(f"delay {self.delay:g} s must be shorter than the run (duration {self.duration:g} s)",
-                             options=("delay", "duration"))
+        check_delay(self.delay, self.dt, self.duration)
+        if (self.obs_noise or self.delay) and self.feedback != "zoh":
+            raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
+                             options=("obs_noise", "delay", "feedback"))
 
     @property
     def law(self) -> Law:

@@ -84,8 +84,8 @@ def basin_of_attraction(model=None, *, box: Mapping[str, float] | None = None, s
     box = _box(who, box)
     slices = _slices(who, given["slice"])
     level_range = _level_range(who, given["levels"])
-    grid, samples, level_samples = (whole(who, n, v, 1) for n, v in
-                                    (("grid", grid), ("samples", samples), ("level_samples", level_samples)))
+    grid = whole(who, "grid", grid, 2)  # a slice axis of one point is no slice
+    samples, level_samples = (whole(who, n, v, 1) for n, v in (("samples", samples), ("level_samples", level_samples)))
     check, chunk = whole(who, "check", check, 0), whole(who, "chunk", chunk, 1)
     seed = whole(who, "seed", seed, 0)
     duration = number(who, "duration", duration)
@@ -102,6 +102,9 @@ def basin_of_attraction(model=None, *, box: Mapping[str, float] | None = None, s
         grid_kp, grid_kd = RHO_SWEEP_GRID if rho_sweep_grid is None else _pair_of_axes(who, rho_sweep_grid)
     elif rho_sweep_grid is not None:
         raise InputError(f"{who}: rho_sweep_grid is the grid of rho_sweep: give rho_sweep too")
+    if not 0 < rule.window <= duration:
+        raise InputError(f"{who}: window {rule.window:g} s must be > 0 and at most the run (duration {duration:g} s)",
+                         options=("window", "duration"))
     out = check_writable(out, (".npz",)) if out is not None else None
     if out is not None and out.exists() and not force:
         raise InputError(f"{who}: out {out} exists: choose another out, or give force=True to overwrite it")
@@ -186,6 +189,8 @@ def _slices(who: str, value) -> list[tuple[str, str]]:
         if a not in STATE_NAMES or b not in STATE_NAMES or a == b or (not isinstance(item, str) and len(item) != 2):
             raise InputError(f"{who}: slice {item!r}: expected two different names of {', '.join(STATE_NAMES)},"
                              " e.g. 'q1,q2' or ('q1', 'q2')")
+        if (a, b) in out or (b, a) in out:
+            raise InputError(f"{who}: slice {a},{b} is given twice")
         out.append((a, b))
     if not out:
         raise InputError(f"{who}: slice names no slice")

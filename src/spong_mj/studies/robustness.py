@@ -26,6 +26,7 @@ from spong_mj.engines.simulation import check_law_for
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
 DT = 1e-3  # the rankings' RK4 step [s]
+CONTROLLER_DURATION = 20.0  # [s] per rollout of a candidate given as controller=
 DEFAULT_VARY = (("m2", 10.0, 3), ("lc2", 10.0, 3), ("I2", 20.0, 3))  # the ranking's plant set: m2, lc2 ±10 %, I2 ±20 %
 
 
@@ -152,7 +153,7 @@ def _plants(who: str, plants: Mapping) -> dict[str, np.ndarray]:
 def rank_robustness(model=None, plants: Mapping[str, Sequence[float]] | None = None, *, vary=None,
                     plant_set: Mapping[str, float] | None = None, obs_noise: float = 0.0, delay: float = 0.0,
                     torque_limit: float = math.inf, feedback: str | None = None, map: str | Path | None = None,
-                    controller=None, gain: Mapping[str, Any] | None = None, duration: float = 20.0,
+                    controller=None, gain: Mapping[str, Any] | None = None, duration: float | None = None,
                     out: str | Path | None = None, force: bool = False, engine: str = "mjx", dtype: str = "float32",
                     set: Mapping[str, float] | None = None, extra: Sequence[tuple] = (),
                     rule: SuccessRule = SuccessRule(), progress: Callable[[str, dict], None] | None = None,
@@ -169,7 +170,7 @@ def rank_robustness(model=None, plants: Mapping[str, Sequence[float]] | None = N
     [N m]; feedback 'continuous' or 'zoh' (default continuous, zoh with noise or delay).  map: a
     robustness map whose most robust cell is a candidate.  controller: a law (name, 'module:NAME' or
     `Law`) added as a candidate with `gain` (NAME -> value; default its documented gains), run for
-    `duration` [s] (the built-in laws: DURATIONS); extra: more (label, law, gains) candidates.  out:
+    `duration` [s] (default CONTROLLER_DURATION, 20 s; the built-in candidates: DURATIONS); extra: more (label, law, gains) candidates.  out:
     also write the command's JSON report (an existing one refused before any work unless force).  engine
     'mjx' or 'analytic', dtype 'float32' or 'float64' (float64 under jax.enable_x64, the global flag
     unchanged).  progress(label, row): after each candidate.
@@ -190,7 +191,10 @@ def rank_robustness(model=None, plants: Mapping[str, Sequence[float]] | None = N
     delay = number(who, "delay", delay, closed=True)
     delay_steps(delay, DT)  # refused here unless whole steps
     torque_limit = number(who, "torque_limit", torque_limit, finite=False)
-    duration = number(who, "duration", duration)
+    if duration is not None and controller is None:
+        raise InputError("duration is the run of controller's candidate: give controller too",
+                         options=("duration", "controller"), context=who)
+    duration = number(who, "duration", CONTROLLER_DURATION if duration is None else duration)
     choice(who, "engine", engine, ("mjx", "analytic"))
     choice(who, "dtype", dtype, ("float32", "float64"))
     feedback = choice(who, "feedback", feedback, FEEDBACK) if feedback is not None else (

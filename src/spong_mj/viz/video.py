@@ -41,6 +41,7 @@ GL_LIBRARIES = {"egl": ("libEGL.so.1",), "osmesa": ("libOSMesa.so.8", "libOSMesa
 GL_HELP = ("off-screen rendering needs libEGL (Debian packages libegl1 and libgl1-mesa-dri; MUJOCO_GL=egl)"
            " or libOSMesa (Debian package libosmesa6; MUJOCO_GL=osmesa)")
 OUTPUT_SUFFIXES = (".mp4", ".gif", ".png")
+DEFAULT_FPS = 30.0  # frames per second of a video
 TRACE_SECONDS = 1.0  # how far back the tip trace reaches
 TRACE_SEGMENTS = 60
 TRACE_RADIUS = 0.025  # [m]
@@ -303,7 +304,7 @@ def write(paths: Sequence[Path], frames: Iterator[np.ndarray], shape: tuple[int,
 
 
 def render(runs: Trajectory | Run | Sequence[Trajectory | Run], *, out: str | Path | Sequence[str | Path] | None = None,
-           width: int = 640, height: int = 480, fps: float = 30.0, camera: str = "side", start: float = 0.0,
+           width: int = 640, height: int = 480, fps: float = DEFAULT_FPS, camera: str = "side", start: float = 0.0,
            duration: float | None = None, model: AcrobotModel | None = None,
            progress: Callable[[int, int], None] | None = None) -> np.ndarray | Path | list[Path]:
     """Draw one run, or several side by side (width x height each), at t = start + k / fps for
@@ -316,7 +317,13 @@ def render(runs: Trajectory | Run | Sequence[Trajectory | Run], *, out: str | Pa
     after each frame.  Raises InputError where the input is refused or no off-screen OpenGL
     context can be opened (see `use_offscreen_gl`).
     """
-    runs = [r if isinstance(r, Run) else Run.of(r) for r in (runs if isinstance(runs, (list, tuple)) else [runs])]
+    runs = list(runs) if isinstance(runs, (list, tuple)) else [runs]
+    from spong_mj.engines.rollout import Trajectory
+
+    for r in runs:
+        if not isinstance(r, (Run, Trajectory)):
+            raise InputError(f"render draws Trajectory (from simulate) or Run objects, got {r!r:.60}")
+    runs = [r if isinstance(r, Run) else Run.of(r) for r in runs]
     if not runs:
         raise InputError("render needs at least one run")
     if not (width > 0 and height > 0 and fps > 0):

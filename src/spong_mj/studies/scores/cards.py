@@ -10,11 +10,12 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from spong_mj.control import leaderboard
+from spong_mj.core.errors import InputError
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.studies.scores.scoring import CRITERIA, MODEL_PARAMETERS, score_population
 
@@ -82,7 +83,40 @@ def cards_from(scores: dict, labels: Sequence[str]) -> list[ScoreCard]:
             criteria={k: float(v["fraction"][i]) for k, v in scores["criteria"].items()},
             level_success={k: np.asarray(v["level_success"][i]).tolist() for k, v in scores["criteria"].items()},
             levels=levels, settings=settings, run=run))
+        bad = int(scores["nonfinite_torque_runs"][i])
+        if bad:  # said only where it happened (the committed cards stay as they are)
+            cards[-1] = dataclasses.replace(cards[-1], run={**run, "nonfinite_torque_runs": bad})
     return cards
+
+
+def nonfinite_note(card: "ScoreCard") -> str:
+    """A line saying how many of a card's runs stopped on a NaN or infinite torque ('' where none did)."""
+    bad = card.run.get("nonfinite_torque_runs", 0)
+    return (f"{card.label}: {bad} of {card.run['rollouts']} runs stopped on a NON-FINITE TORQUE (NaN or inf) of"
+            " the law; they count as failures") if bad else ""
+
+
+def check_settings(settings) -> list[tuple[str, Any, dict]]:
+    """Refuse settings that are not a non-empty list of (label, law, gains) triples (label: text, gains: a
+    mapping NAME -> value)."""
+    if isinstance(settings, (str, bytes)) or not isinstance(settings, Sequence):
+        raise InputError(f"settings must be a list of (label, law, gains) triples, got {settings!r:.60}")
+    settings = list(settings)
+    if not settings:
+        raise InputError("settings is empty: give at least one (label, law, gains) triple, or None for the defaults")
+    for item in settings:
+        if not (isinstance(item, (tuple, list)) and len(item) == 3 and isinstance(item[0], str) and item[0]
+                and isinstance(item[2], Mapping)):
+            raise InputError(f"settings: {item!r:.60} is not a (label, law, gains) triple (label a non-empty text,"
+                             " gains a mapping NAME -> value)")
+    return [tuple(item) for item in settings]
+
+
+def check_card_criteria(criteria) -> None:
+    """A card's robustness is the mean over its criteria: refuse an empty list (None: all of them)."""
+    if criteria is not None and hasattr(criteria, "__len__") and len(criteria) == 0:
+        raise InputError(f"criteria is empty: a card's robustness needs at least one of {', '.join(CRITERIA)}"
+                         " (None: all)", options=("criteria",))
 
 
 def default_settings() -> list[tuple[str, str, dict]]:
@@ -97,7 +131,8 @@ def score_cards(settings: Sequence[tuple[str, str, dict]] | None = None, **optio
     options: those of `spong_mj.studies.scores.scoring.score_population` (profile, criteria, engine, model, seed, dtype, torque_limit)."""
     from spong_mj.control.supervisor import ControllerConfig
 
-    settings = list(default_settings() if settings is None else settings)
+    settings = default_settings() if settings is None else check_settings(settings)
+    check_card_criteria(options.get("criteria"))
     cards: dict[int, ScoreCard] = {}
     for law in dict.fromkeys(s[1] for s in settings):  # one batch per law
         mine = [i for i, s in enumerate(settings) if s[1] == law]
@@ -125,20 +160,23 @@ def _with_digest(card: ScoreCard, law: Any, gains: dict, options: dict) -> Score
     return dataclasses.replace(card, run={**card.run, "config_sha256": digest})
 
 
+SCORE_KEYWORDS = ("label", "profile", "criteria", "engine", "model", "seed", "dtype", "torque_limit", "chunk_cells",
+                  "progress")  # score()'s own keywords: no gain may be named so
+
+
 def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = "spong", **options) -> ScoreCard:
     """The score card of one setting: controller (a law name, 'module:NAME', a Law or a ControllerConfig)
     with its gains as keywords (defaults: the law's documented values); profile 'spong' or 'leaderboard';
     other options: `spong_mj.studies.scores.scoring.score_population`'s (criteria, engine, model, seed, dtype, torque_limit)."""
     from spong_mj.control.supervisor import ControllerConfig
 
-    keys = {"criteria", "engine", "model", "seed", "dtype", "torque_limit", "chunk_cells", "progress"}
+    keys = set(SCORE_KEYWORDS) - {"label", "profile"}
     run_options = {k: options.pop(k) for k in list(options) if k in keys}
+    check_card_criteria(run_options.get("criteria"))
     config = controller if isinstance(controller, ControllerConfig) else ControllerConfig(controller, **options)
-    check_law_for(config.law, (run_options.get("engine", "analytic"),), reserved=(*keys, "label", "profile"),
+    check_law_for(config.law, (run_options.get("engine", "analytic"),), reserved=SCORE_KEYWORDS,
                   options=dict(config.options))
     if isinstance(controller, ControllerConfig) and options:
-        from spong_mj.core.errors import InputError
-
         raise InputError(f"score: give a ControllerConfig or gains, not both ({', '.join(options)})")
     name = config.law.name
     scores = score_population(config, None, profile=profile, **run_options)
@@ -180,7 +218,6 @@ def card_paths(settings: Sequence[tuple[str, Any, dict]], folder: str | Path, *,
     """(path of the JSON, digest) of each setting's card in `folder`, checked before any work: two settings
     never share a file, and an existing card of another configuration (another digest, or none: written
     before cards recorded it) is kept unless force.  options: `card_digest`'s."""
-    from spong_mj.core.errors import InputError
     from spong_mj.core.files import check_writable
 
     folder = Path(folder)

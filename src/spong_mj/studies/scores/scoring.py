@@ -24,6 +24,7 @@ import numpy as np
 
 from spong_mj.control import leaderboard
 from spong_mj.control.disturbances import DisturbanceSpec, Pulses
+from spong_mj.control.metrics import NONFINITE_TORQUE
 from spong_mj.core.deprecation import deprecated_alias
 from spong_mj.core.errors import InputError
 from spong_mj.engines.simulation import check_law_for
@@ -165,6 +166,7 @@ def aggregate(p: Plan, results: Mapping[str, np.ndarray]) -> dict[str, Any]:
         out["criteria"][name] = {"fraction": frac, "level_success": per_level}
         fractions.append(frac)
     out["robustness"] = np.mean(fractions, axis=0) if fractions else np.full(len(ok), np.nan)
+    out["nonfinite_torque_runs"] = (np.asarray(results["status"]) == NONFINITE_TORQUE).sum(1)
     return out
 
 
@@ -326,7 +328,8 @@ def score_population(config, gains: Mapping[str, Sequence[float]] | None = None,
     criteria, engine, model, seed, dtype, torque_limit: default the profile's, chunk_cells: cells per
     batch, kernel).
     Returns {'performance': (P,), 'robustness': (P,), 'costs': {name: (P,)}, 'criteria': {name:
-    {'fraction': (P,), 'level_success': (P, levels)}}, and 'plan', 'settings', 'config', 'timing'}."""
+    {'fraction': (P,), 'level_success': (P, levels)}}, 'nonfinite_torque_runs': (P,) (runs stopped on a
+    NaN or infinite torque of the law), and 'plan', 'settings', 'config', 'timing'}."""
     t0 = time.perf_counter()
     scorer = Scorer(config, tuple(gains or ()), **options)
     t_setup = time.perf_counter() - t0

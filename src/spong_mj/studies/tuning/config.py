@@ -87,6 +87,8 @@ def _given_range(g, pair) -> tuple[float, float]:
         raise InputError(f"{text}: LO and HI must be finite")
     if lo >= hi:
         raise InputError(f"{text}: LO must be below HI")
+    if not math.isfinite(hi - lo) or (lo > 0 and not math.isfinite(hi / lo)):
+        raise InputError(f"{text}: the range overflows a double (HI - LO and, for a log scale, HI / LO must be finite)")
     for v in (lo, hi):
         try:
             g.check(v)

@@ -21,7 +21,8 @@ class TuneResult:
     median of the generation and best so far.  runs: CMA-ES runs (the first and its restarts).  stop:
     why the run ended ('budget', 'restarts', 'generations').  wall_s: time in generations (compile
     included), summed over the sessions of a resumed run.  verification: `verify_winner`'s dict.
-    files: what was written (name -> path).
+    files: what was written (name -> path).  nonfinite_torque_evaluations: evaluated settings with a run
+    stopped on a NaN or infinite torque of the law (in the JSON only where > 0).
     """
 
     method: str
@@ -40,9 +41,12 @@ class TuneResult:
     history: list[dict]
     verification: dict | None = None
     files: dict[str, str] = dataclasses.field(default_factory=dict)
+    nonfinite_torque_evaluations: int = 0
 
     def as_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("config", "history")}
+        if not self.nonfinite_torque_evaluations:  # said only where it happened (committed results unchanged)
+            del d["nonfinite_torque_evaluations"]
         return plain({**d, "config": self.config.as_dict(), "objective": self.config.objective})
 
 

@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from spong_mj.control.laws import Law
-from spong_mj.control.metrics import SuccessRule
+from spong_mj.control.metrics import NONFINITE_TORQUE, SuccessRule
 from spong_mj.control.supervisor import ControllerConfig
 from spong_mj.core.errors import InputError
 from spong_mj.studies.robustness import plant_set_values
@@ -104,12 +104,14 @@ class Evaluator:
         captured (P, n_plants) where it ran."""
         c, P, n = self.config, len(gains), self.n_plants
         out = {k: np.full(P, np.nan) for k in ("capture_rate", "mean_time", "peak_torque")}
+        out["nonfinite"] = np.zeros(P, int)  # runs stopped on a NaN or infinite torque of the law
         if self.runner is not None:
             inputs = {name: np.repeat(gains[:, i], n) for i, name in enumerate(c.names())}
             inputs.update({k: np.tile(v, P) for k, v in self.plants.items()})
             v = {k: a.reshape(P, n) for k, a in self.runner(inputs).items()}
             cap = v["captured"].astype(bool) & (v["t_capture"] <= c.max_time)
             t = np.where(cap, v["t_capture"], c.duration)
+            out["nonfinite"] += (v["status"] == NONFINITE_TORQUE).sum(1)
             out.update(captured=cap, capture_rate=cap.mean(1), mean_time=t.mean(1),
                        peak_torque=np.array([np.median(p[k]) if k.any() else np.nan
                                              for p, k in zip(v["peak_torque"], cap)]))
@@ -121,11 +123,15 @@ class Evaluator:
         else:
             scores = self.scorer({k: gains[:, i] for i, k in enumerate(c.names())})
             out["value"] = np.asarray(scores[c.objective], float)
+            out["nonfinite"] += scores["nonfinite_torque_runs"]
             loss = -out["value"]
         out["violation"] = np.maximum(c.min_capture_rate - np.nan_to_num(out["capture_rate"], nan=1.0), 0.0) \
             if c.min_capture_rate > 0 else np.zeros(P)
         out["loss"] = np.where(out["violation"] > 0, PENALTY + out["violation"], loss)
         return out
+
+
+MAX_EVALUATIONS = 10**7  # gain settings per tune run
 
 
 def _seed(config: TuneConfig, *keys: int) -> int:
@@ -151,6 +157,7 @@ def _optimizer(config: TuneConfig, restart: int):
 def _record(config: TuneConfig, state: dict, units: np.ndarray, ev: dict, restart: int, gen: int) -> dict:
     gains = np.stack([dim.value(units[:, i]) for i, dim in enumerate(config.space)], 1)
     i = int(np.argmin(ev["loss"]))
+    state["nonfinite"] = state.get("nonfinite", 0) + int((ev["nonfinite"] > 0).sum())  # settings, not runs
     best = state.get("best")
     if best is None or ev["loss"][i] < best["loss"]:
         state["best"] = best = {"gains": dict(zip(config.names(), gains[i].tolist())), "loss": float(ev["loss"][i]),
@@ -253,6 +260,9 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < low:
             why = " (one generation of the first population)" if name == "max_evaluations" else ""
             raise InputError(f"{name} must be a whole number >= {low}{why}, got {v!r}", options=(name,))
+    if max_evaluations > MAX_EVALUATIONS:
+        raise InputError(f"max_evaluations {max_evaluations:,} is more than {MAX_EVALUATIONS:,} (the history keeps every"
+                         " candidate; a larger search is many runs of its own)", options=("max_evaluations",))
     max_evaluations, max_restarts = int(max_evaluations), int(max_restarts)
     max_generations = None if max_generations is None else int(max_generations)
     model = _model(model)
@@ -261,7 +271,10 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
     gain_map = open_gain_map(map_path, config) if map_path is not None else None
     folder = Path(out) if out is not None else None
     if folder is not None and folder.exists() and not folder.is_dir():
-        raise InputError(f"--out {folder} exists and is not a folder")
+        raise InputError(f"out {folder} exists and is not a folder", options=("out",))
+    if folder is not None and folder.suffix.lower() in (".json", ".png", ".npz", ".pkl") and not folder.exists():
+        raise InputError(f"out {folder} looks like a file name: out is the folder that tune writes result.json,"
+                         " history.json and its plots into", options=("out",))
     manifest = _manifest(config, model)
     state = _load_checkpoint(folder / "checkpoint.pkl", manifest, force) if folder is not None else None
     if state and log:
@@ -304,7 +317,8 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
                         peak_torque=best["peak_torque"], evaluations=state["evaluations"],
                         generations=len(state["history"]), runs=state["history"][-1]["restart"] + 1, stop=stop,
                         wall_s=state["wall_s"],
-                        history=state["history"], verification=verification)
+                        history=state["history"], verification=verification,
+                        nonfinite_torque_evaluations=state.get("nonfinite", 0))
     return write_outputs(result, folder, gain_map) if folder is not None else result
 
 
@@ -337,6 +351,6 @@ def random_search(controller: "str | Law | TuneConfig" = "pfl1", *, evaluations:
                       value=best["value"], feasible=best["violation"] == 0, capture_rate=best["capture_rate"],
                       mean_time=best["mean_time"], peak_torque=best["peak_torque"], evaluations=state["evaluations"],
                       generations=len(state["history"]), runs=1, stop="budget", wall_s=time.perf_counter() - t0,
-                      history=state["history"])
+                      history=state["history"], nonfinite_torque_evaluations=state["nonfinite"])
 
 
