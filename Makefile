@@ -6,10 +6,12 @@ BIN := $(VENV)/bin
 
 .PHONY: map test test-fast docs validate figures scores basin robustness results clean-venv
 
+# uv installs in about a third of pip's time (the same versions: both take the newest the pins allow);
+# pip where uv cannot be had
 $(BIN)/.spong_mj-installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e ".[test]"
+	$(BIN)/python -m pip install -q uv && $(BIN)/uv pip install --python $(BIN)/python -e ".[test]" \
+	  || $(BIN)/python -m pip install -e ".[test]"
 	touch $@
 
 map: $(BIN)/.spong_mj-installed

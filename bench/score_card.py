@@ -43,8 +43,8 @@ def main() -> int:
         card = json.loads(next(Path(tmp).glob("*.json")).read_text())
     print(proc.stdout.strip())
     print(f"batch: one card, {card['run']['rollouts']} runs, whole command {batch_s:.1f} s")
-    scores = scoring.evaluate(args.controller)  # the batch's verdicts, per cell, in this process
-    p, st = scores["plan"], scores["settings"]
+    scores = scoring.score_population(args.controller)  # the batch's verdicts, per cell, in this process
+    p, st = scores.plan, scores.settings
     model = sm.load_model()
     rng = np.random.default_rng(0)
     sample = rng.choice(np.arange(1, p.n_cells), size=min(args.serial_sample, p.n_cells - 1), replace=False)
@@ -59,13 +59,13 @@ def main() -> int:
             continue
         t = time.perf_counter()
         run = sm.simulate(args.controller, duration=n * st.dt, dt=st.dt, x0=st.x0, engine="mujoco", feedback="zoh",
-                          torque_limit=scores["torque_limit"], disturbances=dist, plant_set=plant or None)
+                          torque_limit=scores.torque_limit, disturbances=dist, plant_set=plant or None)
         ok = bool(leaderboard.costs_of_trajectory(run.x, run.tau, spec).final_success)
         times.append(time.perf_counter() - t)
         ci, li = p.criterion[i], p.level[i]
         if p.criteria[ci] not in ("velocity_noise", "torque_noise"):  # one run per level: its verdict is stored
             checked += 1
-            agree += int(ok == (scores["criteria"][p.criteria[ci]]["level_success"][0][li] > 0.5))
+            agree += int(ok == (scores.criteria[p.criteria[ci]]["level_success"][0][li] > 0.5))
     per_run = float(np.mean(times))
     serial_s = per_run * p.n_cells
     print(f"serial on MuJoCo C: {len(times)} sampled runs, {per_run:.2f} s each -> {serial_s:.0f} s for the"

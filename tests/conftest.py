@@ -45,10 +45,12 @@ def command():
 
 
 @pytest.fixture()
-def without_compile_cache():
+def without_compile_cache(monkeypatch):
     """JAX's persistent compilation cache folder unset while the test runs (a command run in this process
-    may have set it), so no exported program is kept or loaded: for tests of what is traced."""
+    may have set it) and SPONG_MJ_COMPILE_CACHE=off (so gain_map does not set it again), so no exported
+    program is kept or loaded: for tests of what is traced."""
     old = jax.config.jax_compilation_cache_dir
     jax.config.update("jax_compilation_cache_dir", None)
+    monkeypatch.setenv("SPONG_MJ_COMPILE_CACHE", "off")
     yield
     jax.config.update("jax_compilation_cache_dir", old)

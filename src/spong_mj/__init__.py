@@ -17,13 +17,14 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - studies: `basin_of_attraction` (the LQR's basin), `rank_robustness`, `validation_report` (keywords: the
   long options of the basin, robustness and validate commands with `_` for `-`);
 - leaderboard scores: `score(controller, kp=..., profile="spong")` -> ScoreCard; `score_cards`,
-  `score_population` (a population's scores in one batch); disturbances: `Disturbances`, `Pulses`
+  `score_population` (a population's scores in one batch: `PopulationScores`); disturbances: `Disturbances`, `Pulses`
   (simulate(..., disturbances=...));
 - gain tuning: `tune(controller, objective="capture_rate", torque_limit=..., max_evaluations=...)`
   -> TuneResult (CMA-ES, a population per batch, IPOP restarts, resumable `out=` folder);
   `tune_config`, `TuneConfig`, `random_search` (the baseline at equal evaluations);
 - videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`;
-- settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`.
+- settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`; `use_compile_cache()`
+  (JAX's persistent compilation cache, as the commands and `gain_map` turn it on).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "basin_of_attraction": ("spong_mj.studies.basin_study", "basin_of_attraction"),
     **{name: ("spong_mj.studies.robustness", name) for name in ("rank_robustness", "RankedCandidate")},
     **{name: ("spong_mj.studies.scores.cards", name) for name in ("score", "score_cards", "ScoreCard")},
-    "score_population": ("spong_mj.studies.scores.scoring", "score_population"),
+    **{name: ("spong_mj.studies.scores.scoring", name) for name in ("score_population", "PopulationScores")},
     **{name: ("spong_mj.control.disturbances", name) for name in ("Disturbances", "Pulses")},
     **{name: ("spong_mj.studies.tuning.search", name) for name in ("tune", "random_search")},
     "TuneResult": ("spong_mj.studies.tuning.result", "TuneResult"),
@@ -64,6 +65,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.studies.validation", name) for name in ("validation_report", "ValidationReport")},
     **{name: ("spong_mj.viz.video", name) for name in ("render", "use_offscreen_gl")},
     "InputError": ("spong_mj.core.errors", "InputError"),
+    "use_compile_cache": ("spong_mj.core.caches", "use_compile_cache"),
 }
 __all__ = sorted(_EXPORTS)
 

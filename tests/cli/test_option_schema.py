@@ -136,6 +136,22 @@ def test_gain_map_from_python_splits_the_cpu_as_the_command_does(tmp_path):
     assert out[0] == out[1]
 
 
+@pytest.mark.slow
+def test_gain_map_from_python_uses_the_compile_cache_as_the_command_does(tmp_path):
+    """gain_map turns on JAX's persistent compilation cache where the commands do ($SPONG_MJ_COMPILE_CACHE), and
+    writes the map's programs into it; compile_cache=False leaves JAX's setting as it is (unset here)."""
+    code = ("import sys, jax, spong_mj as sm\n"
+            "sm.gain_map('pfl1', kp=[10.0], kd=[5.0], duration=0.1, window=0.05, engine='analytic',"
+            " compile_cache=sys.argv[1] == 'on')\n"
+            "print(jax.config.jax_compilation_cache_dir)\n")
+    env = {**__import__("os").environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
+    for switch, want in (("on", str(tmp_path / "cache")), ("off", "None")):
+        out = subprocess.run([sys.executable, "-c", code, switch], capture_output=True, text=True, env=env,
+                             cwd=tmp_path, check=True).stdout.split()
+        assert out[-1] == want, switch
+    assert any((tmp_path / "cache").iterdir())  # the map's compiled programs were kept
+
+
 def _tune_actions():
     """tune's parser, as its main builds it (argparse stops at --help before any work)."""
     import contextlib

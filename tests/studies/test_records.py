@@ -55,6 +55,17 @@ def test_ranked_candidates_are_typed_and_the_report_holds_their_dicts(tmp_path, 
     assert saved == [json.loads(json.dumps(r.as_dict(), default=str)) for r in rows]
 
 
+def test_score_population_returns_a_record_that_still_reads_as_the_dict_once_warned():
+    from spong_mj.studies.scores import scoring
+
+    scores = sm.score_population("energy", {"k1": [1.0, 2.0]}, criteria=("torque_response",), profile="leaderboard")
+    assert isinstance(scores, scoring.PopulationScores) and scores.performance.shape == (2,)
+    assert set(scores.criteria) == {"torque_response"} and scores.nonfinite_torque_runs.tolist() == [0, 0]
+    with pytest.warns(DeprecationWarning, match=r"PopulationScores\['robustness'\] is deprecated"):
+        assert scores["robustness"] is scores.robustness
+    assert scores.as_dict()["gains"]["k1"].tolist() == [1.0, 2.0]
+
+
 def test_score_population_is_its_own_name_and_the_old_one_warns_once():
     from spong_mj.studies.scores import scoring
 

@@ -59,10 +59,10 @@ def test_costs_and_performance_score_are_the_leaderboards(model, spong_settings)
     score = 1 - np.mean([np.tanh(np.pi * want[k] / st.normalize[k]) for k in leaderboard.COST_NAMES])
     assert leaderboard.performance_score(got, st.normalize) == pytest.approx(score, rel=1e-12)
     # the same costs folded into the batched rollout (float64)
-    online = scoring.evaluate("energy", criteria=(), dtype="float64")
+    online = scoring.score_population("energy", criteria=(), dtype="float64")
     for k in leaderboard.COST_NAMES:
-        assert online["costs"][k][0] == pytest.approx(got[k], rel=1e-9), k
-    assert online["performance"][0] == pytest.approx(score, rel=1e-9) and 0.2 < score < 0.9
+        assert online.costs[k][0] == pytest.approx(got[k], rel=1e-9), k
+    assert online.performance[0] == pytest.approx(score, rel=1e-9) and 0.2 < score < 0.9
 
 
 def test_the_profiles_scale_by_dynamic_similarity(model, spong_settings):
@@ -90,19 +90,19 @@ def test_a_setting_that_never_swings_up_scores_zero():
 @pytest.mark.slow
 def test_cards_agree_on_analytic_mjx_and_mujoco_c(model):
     criteria = ("torque_response", "delay", "perturbations")
-    a = scoring.evaluate("energy", criteria=criteria, dtype="float64")
-    mjx = scoring.evaluate("energy", criteria=("delay",), engine="mjx", dtype="float64")
-    assert np.array_equal(a["criteria"]["delay"]["level_success"], mjx["criteria"]["delay"]["level_success"])
-    assert np.allclose([a["costs"][k] for k in leaderboard.COST_NAMES], [mjx["costs"][k] for k in leaderboard.COST_NAMES],
+    a = scoring.score_population("energy", criteria=criteria, dtype="float64")
+    mjx = scoring.score_population("energy", criteria=("delay",), engine="mjx", dtype="float64")
+    assert np.array_equal(a.criteria["delay"]["level_success"], mjx.criteria["delay"]["level_success"])
+    assert np.allclose([a.costs[k] for k in leaderboard.COST_NAMES], [mjx.costs[k] for k in leaderboard.COST_NAMES],
                        rtol=1e-9)
-    assert 0 < a["robustness"][0] < 1  # some levels pass, some fail
-    p, st = a["plan"], a["settings"]
+    assert 0 < a.robustness[0] < 1  # some levels pass, some fail
+    p, st = a.plan, a.settings
     successes = {}
     for i in (5, 22 + 12, 22 + 21 + 3):  # torque response k = 0.48, delay 12 steps, pulse profile 3
         plant, dist = scoring.cell_run(p, i, model.params.as_dict())
         assert not plant
         run = sm.simulate("energy", duration=round(st.duration / st.dt) * st.dt, dt=st.dt, x0=st.x0,
-                          engine="mujoco", feedback="zoh", torque_limit=a["torque_limit"], disturbances=dist)
+                          engine="mujoco", feedback="zoh", torque_limit=a.torque_limit, disturbances=dist)
         spec = leaderboard.CostSpec(n_samples=len(run.t) - 1, dt=st.dt, l1=1.0, l2=2.0, height=2.7)
         successes[i] = bool(leaderboard.costs_of_trajectory(run.x, run.tau, spec).final_success)
     ok = {i: bool(scoring_cell_success(a, i)) for i in successes}
@@ -117,7 +117,7 @@ def test_groups_compiled_at_once_in_threads_score_as_one_after_another(without_c
 
     options = dict(criteria=("torque_response", "delay"), profile="leaderboard")
     gains = {"k1": [1.0, 2.0]}
-    serial = scoring.evaluate("energy", gains, compile_threads=1, **options)
+    serial = scoring.score_population("energy", gains, compile_threads=1, **options)
     scorer = scoring.Scorer("energy", ("k1",), compile_threads=3, **options)
     with jax.default_matmul_precision("highest"), scorer.compiling(2) as compiled:
         for wait in compiled:
@@ -125,8 +125,8 @@ def test_groups_compiled_at_once_in_threads_score_as_one_after_another(without_c
     assert len(scorer.runners) == 3 and not any(runner.program for runner, _ in scorer.runners)
     threaded = scorer(gains)
     assert [runner.program for runner, _ in scorer.runners] == ["traced"] * 3
-    assert np.asarray(threaded["robustness"]).tobytes() == np.asarray(serial["robustness"]).tobytes()
-    for name, criterion in serial["criteria"].items():
+    assert np.asarray(threaded["robustness"]).tobytes() == np.asarray(serial.robustness).tobytes()
+    for name, criterion in serial.criteria.items():
         assert np.array_equal(threaded["criteria"][name]["level_success"], criterion["level_success"])
     with pytest.raises(InputError, match="compile_threads must be a whole number >= 1"):
         scoring.Scorer("energy", ("k1",), compile_threads=0, **options)
@@ -135,9 +135,9 @@ def test_groups_compiled_at_once_in_threads_score_as_one_after_another(without_c
 
 
 def scoring_cell_success(scores, i):
-    p = scores["plan"]
+    p = scores.plan
     ci, li = p.criterion[i], p.level[i]
-    return scores["criteria"][p.criteria[ci]]["level_success"][0][li] > 0.5
+    return scores.criteria[p.criteria[ci]]["level_success"][0][li] > 0.5
 
 
 @pytest.mark.slow
@@ -166,9 +166,9 @@ def test_score_map_equals_the_population_scores(tmp_path, command):
     config = sm.sweep_config(controller="energy", k1=[1.0, 2.0, 3.0], k3=[30.0], engine="analytic")
     ds = score_map(config, score="robustness", profile="leaderboard", criteria=["torque_response"],
                    checkpoint=tmp_path / "m.partial", log=lambda line: None)
-    want = scoring.evaluate(sm.ControllerConfig("energy", k3=30.0), {"k1": [1.0, 2.0, 3.0]},
+    want = scoring.score_population(sm.ControllerConfig("energy", k3=30.0), {"k1": [1.0, 2.0, 3.0]},
                             criteria=["torque_response"], profile="leaderboard")
-    assert np.array_equal(ds["robustness"].values, want["robustness"]) and ds.attrs["score"] == "robustness"
+    assert np.array_equal(ds["robustness"].values, want.robustness) and ds.attrs["score"] == "robustness"
     assert ds.attrs["axes"] == ["k1"] and ds.attrs["fixed_gains"] == {"k2": 2.0, "k3": 30.0}
     assert not (tmp_path / "m.partial").exists()  # the finished map leaves no checkpoint
     out = tmp_path / "m.npz"

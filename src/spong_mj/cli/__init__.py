@@ -22,6 +22,7 @@ from spong_mj.cli.parsing import (  # noqa: F401 (re-exported for the commands)
     positive_int,
 )
 from spong_mj.core.errors import InputError
+from spong_mj.core.caches import use_compile_cache  # noqa: F401 (re-exported for the commands)
 from spong_mj.engines.devices import use_cpu_devices
 
 
@@ -378,20 +379,3 @@ def add_compile_cache_args(parser: argparse.ArgumentParser) -> None:
                         help="don't use JAX's persistent compilation cache and the traced programs kept in it"
                              " (default: on, in $SPONG_MJ_COMPILE_CACHE or ~/.cache/spong_mj/jax;"
                              " SPONG_MJ_COMPILE_CACHE=off turns it off too)")
-
-
-def use_compile_cache(enabled: bool = True) -> str | None:
-    """Turn on JAX's persistent compilation cache for this command (a CLI entry point's set-up), so a
-    repeated command loads its compiled programs instead of compiling them; returns the folder."""
-    import os
-
-    setting = os.environ.get("SPONG_MJ_COMPILE_CACHE", "")
-    if not enabled or setting.lower() in ("off", "0", "no", "none"):
-        return None
-    folder = setting or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
-                                     "spong_mj", "jax")
-    import jax
-
-    jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # a small map's programs too
-    return folder

@@ -269,7 +269,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
         bar, close = progress_bar(f"{config.law.name} map", progress)
         try:
             ds = gain_map(config, checkpoint=Path(str(out) + ".partial"), out=out, force=True, progress=bar,
-                          log=print)
+                          log=print, compile_cache=False)  # the command's own --no-compile-cache decided it
         except KeyboardInterrupt:
             close()
             command = shlex.join(["python", "-m", "spong_mj.sweep", *(sys.argv[1:] if argv is None else argv)])

@@ -22,8 +22,30 @@ def package_version(name: str) -> str:
 
 def default_folder() -> Path | None:
     """`spong_mj-programs` inside JAX's persistent compilation cache folder, None when that cache is off
-    (the commands turn it on: `spong_mj.cli.use_compile_cache`)."""
+    (the commands and `gain_map` turn it on: `use_compile_cache`)."""
     import jax
 
     folder = jax.config.jax_compilation_cache_dir
     return Path(folder) / FOLDER if folder else None
+
+
+def use_compile_cache(enabled: bool = True) -> str | None:
+    """Turn on JAX's persistent compilation cache (the commands' set-up, and `gain_map`'s unless
+    compile_cache=False), so a repeated run loads its compiled programs instead of compiling them: in
+    $SPONG_MJ_COMPILE_CACHE or ~/.cache/spong_mj/jax; SPONG_MJ_COMPILE_CACHE=off (or enabled False) leaves
+    JAX as it is, and so does a cache folder the user chose (jax_compilation_cache_dir already set).
+    Returns the folder in use, or None.  A process-wide JAX setting: it stays on after the call."""
+    import os
+
+    setting = os.environ.get("SPONG_MJ_COMPILE_CACHE", "")
+    if not enabled or setting.lower() in ("off", "0", "no", "none"):
+        return None
+    import jax
+
+    if jax.config.jax_compilation_cache_dir and not setting:
+        return jax.config.jax_compilation_cache_dir  # the user's own choice
+    folder = setting or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
+                                     "spong_mj", "jax")
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # a small map's programs too
+    return folder

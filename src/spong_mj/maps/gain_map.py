@@ -25,6 +25,7 @@ import numpy as np
 from spong_mj.control.laws import Law
 from spong_mj.control.metrics import STATUS_NAMES
 from spong_mj.control.supervisor import Capture
+from spong_mj.core.caches import use_compile_cache
 from spong_mj.core.errors import InputError
 from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values
 from spong_mj.engines.devices import use_cpu_devices
@@ -138,7 +139,7 @@ def existing_map(out: Path, config: SweepConfig, *, force: bool = False):
 
 def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str | Path | None = None,
              out: str | Path | None = None, force: bool = False, progress: Callable[[int, int, float | None], None] | None = None,
-             log: Callable[[str], None] | None = None, **options):
+             log: Callable[[str], None] | None = None, compile_cache: bool = True, **options):
     """The gain map of a law as an xarray.Dataset, computed in memory.
 
     controller: a law (name, 'module:NAME' or `Law`) with the map's options as keywords (see
@@ -155,12 +156,16 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     JAX's x64 mode (float64) and matrix-product precision are set only while the map runs.
     A map that cannot fit in memory, or on the disk of `out` / `checkpoint`, is refused up front.
     On a CPU the map runs on 2 x cores JAX devices, as from the command line, where JAX's backends
-    have not started yet (`spong_mj.engines.devices.use_cpu_devices`).
+    have not started yet (`spong_mj.engines.devices.use_cpu_devices`).  compile_cache: JAX's persistent
+    compilation cache on, as the commands have it (`spong_mj.core.caches.use_compile_cache`; a process-wide
+    setting; False leaves JAX's setting as it is, off unless something turned it on): a repeated map
+    loads its compiled programs.
     Under jax.distributed (`spong_mj.maps.distributed.initialize`) every process computes its share of
     the chunks into the (shared) checkpoint folder and process 0 assembles: it returns the map,
     the other processes None.
     """
     use_cpu_devices()
+    use_compile_cache(compile_cache)
     config = controller if isinstance(controller, SweepConfig) else sweep_config(controller, **options)
     if isinstance(controller, SweepConfig) and options:
         raise InputError(f"gain_map: give a SweepConfig or options, not both ({', '.join(options)})")

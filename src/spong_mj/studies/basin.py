@@ -168,7 +168,7 @@ def rho_sweep_rates(rhos: Sequence[float], engine: str, dtype: str, kp: Sequence
     from spong_mj.maps.gain_map import gain_map
 
     ds = gain_map("pfl1", kp=kp, kd=kd, rho=list(rhos), duration=duration, engine=engine, dtype=dtype, out=out,
-                  log=log)
+                  log=log, compile_cache=False)  # the caller's cache setting stands
     rate = ds["captured"].values.reshape(-1, ds["rho"].size).mean(0)
     return ds["rho"].values, rate, ds
 

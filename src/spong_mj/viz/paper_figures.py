@@ -284,7 +284,8 @@ def compare_maps(maps_dir: Path, n: int = 24, duration: float = 60.0, engine: st
         maps_dir.mkdir(parents=True, exist_ok=True)
         report = None if progress is None else lambda done, total, _rate, law=law: progress(law, done, total)
         maps[law] = map_parts(gain_map(law, **values, duration=duration, engine=engine,
-                                       out=maps_dir / f"compare_{law}.npz", progress=report, log=lambda *_: None))
+                                       out=maps_dir / f"compare_{law}.npz", progress=report, log=lambda *_: None,
+                                       compile_cache=False))  # the command's cache setting stands
     return maps
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from spong_mj.control import leaderboard
 from spong_mj.core.errors import InputError
 from spong_mj.engines.simulation import check_law_for
-from spong_mj.studies.scores.scoring import CRITERIA, MODEL_PARAMETERS, score_population
+from spong_mj.studies.scores.scoring import CRITERIA, MODEL_PARAMETERS, PopulationScores, score_population
 
 LEVEL_LABELS = {"velocity_noise": "velocity noise σ [rad/s]", "torque_noise": "torque noise σ [N m]",
                 "torque_response": "torque response factor k [-]", "delay": "measurement delay [s]",
@@ -61,29 +61,29 @@ class ScoreCard:
         return path
 
 
-def cards_from(scores: dict, labels: Sequence[str]) -> list[ScoreCard]:
+def cards_from(scores: "PopulationScores", labels: Sequence[str]) -> list[ScoreCard]:
     """One ScoreCard per setting of a `score_population` result."""
-    st, p, config = scores["settings"], scores["plan"], scores["config"]
-    settings = {"profile": st.profile, "dt": st.dt, "duration": st.duration, "torque_limit": scores["torque_limit"],
+    st, p, config = scores.settings, scores.plan, scores.config
+    settings = {"profile": st.profile, "dt": st.dt, "duration": st.duration, "torque_limit": scores.torque_limit,
                 "x0": list(st.x0), "normalize": st.normalize, "similarity_factors": dict(zip(
                     ("mass", "length", "time", "torque"), st.factors)), "criteria": list(p.criteria)}
-    run = {"engine": scores["engine"], "dtype": scores["dtype"], "seed": scores["seed"], "feedback": "zoh",
-           "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores["timing"]["wall_s"]}
+    run = {"engine": scores.engine, "dtype": scores.dtype, "seed": scores.seed, "feedback": "zoh",
+           "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores.timing["wall_s"]}
     levels = {k: np.asarray(v).tolist() for k, v in p.levels.items()}
     cards = []
     for i, label in enumerate(labels):
-        costs = {k: float(scores["costs"][k][i]) for k in leaderboard.COST_NAMES}
+        costs = {k: float(scores.costs[k][i]) for k in leaderboard.COST_NAMES}
         gains = dict(config.values)
-        gains.update({k: float(v[i]) for k, v in scores["gains"].items()})
+        gains.update({k: float(v[i]) for k, v in scores.gains.items()})
         cards.append(ScoreCard(
-            label=label, law=config.law.name, gains=gains, performance=float(scores["performance"][i]),
-            swung_up=bool(scores["costs"]["height_success"][i]), costs=costs,
+            label=label, law=config.law.name, gains=gains, performance=float(scores.performance[i]),
+            swung_up=bool(scores.costs["height_success"][i]), costs=costs,
             terms={k: float(np.tanh(np.pi * costs[k] / st.normalize[k])) for k in leaderboard.COST_NAMES},
-            robustness=float(scores["robustness"][i]),
-            criteria={k: float(v["fraction"][i]) for k, v in scores["criteria"].items()},
-            level_success={k: np.asarray(v["level_success"][i]).tolist() for k, v in scores["criteria"].items()},
+            robustness=float(scores.robustness[i]),
+            criteria={k: float(v["fraction"][i]) for k, v in scores.criteria.items()},
+            level_success={k: np.asarray(v["level_success"][i]).tolist() for k, v in scores.criteria.items()},
             levels=levels, settings=settings, run=run))
-        bad = int(scores["nonfinite_torque_runs"][i])
+        bad = int(scores.nonfinite_torque_runs[i])
         if bad:  # said only where it happened (the committed cards stay as they are)
             cards[-1] = dataclasses.replace(cards[-1], run={**run, "nonfinite_torque_runs": bad})
     return cards

@@ -27,6 +27,7 @@ from spong_mj.control.disturbances import DisturbanceSpec, Pulses
 from spong_mj.control.metrics import NONFINITE_TORQUE
 from spong_mj.core.deprecation import deprecated_alias
 from spong_mj.core.errors import InputError
+from spong_mj.core.records import Record
 from spong_mj.engines.simulation import check_law_for
 
 CRITERIA = ("model", "velocity_noise", "torque_noise", "torque_response", "delay", "perturbations")
@@ -321,27 +322,49 @@ class Scorer:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+@dataclasses.dataclass(frozen=True)
+class PopulationScores(Record):
+    """The scores of a population of P settings (`score_population`): performance, robustness (P,);
+    costs {name: (P,)}; criteria {name: {'fraction': (P,), 'level_success': (P, levels)}};
+    nonfinite_torque_runs (P,): runs stopped on a NaN or infinite torque of the law; the plan, the
+    profile's settings, the torque limit [N m], the ControllerConfig, the mapped gains {name: (P,)}, the
+    engine, dtype and seed, and timing {setup_s, wall_s, rollouts, steps_per_s}.  Read as a dict
+    (scores['performance']) it still works, with a DeprecationWarning."""
+
+    performance: np.ndarray
+    robustness: np.ndarray
+    costs: dict[str, np.ndarray]
+    criteria: dict[str, dict[str, np.ndarray]]
+    nonfinite_torque_runs: np.ndarray
+    plan: Plan
+    settings: leaderboard.Settings
+    torque_limit: float
+    config: Any
+    gains: dict[str, np.ndarray]
+    engine: str
+    dtype: str
+    seed: int
+    timing: dict[str, float]
+
+
 def score_population(config, gains: Mapping[str, Sequence[float]] | None = None, *, progress=None,
-                     **options) -> dict[str, Any]:
+                     **options) -> PopulationScores:
     """The scores of a population: gains[name] (P,) for mapped gains of `config` (a law name or a
     ControllerConfig; its other gains fixed); options: `Scorer`'s (profile 'spong' or 'leaderboard',
     criteria, engine, model, seed, dtype, torque_limit: default the profile's, chunk_cells: cells per
-    batch, kernel).
-    Returns {'performance': (P,), 'robustness': (P,), 'costs': {name: (P,)}, 'criteria': {name:
-    {'fraction': (P,), 'level_success': (P, levels)}}, 'nonfinite_torque_runs': (P,) (runs stopped on a
-    NaN or infinite torque of the law), and 'plan', 'settings', 'config', 'timing'}."""
+    batch, kernel).  Returns a `PopulationScores`."""
     t0 = time.perf_counter()
     scorer = Scorer(config, tuple(gains or ()), **options)
     t_setup = time.perf_counter() - t0
     scores = scorer(gains, progress)
     wall = time.perf_counter() - t0
     rollouts = len(scores["performance"]) * scorer.plan.n_cells
-    scores.update(plan=scorer.plan, settings=scorer.settings, torque_limit=scorer.torque_limit, config=scorer.config,
-                  gains={k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()},
-                  engine=scorer.engine, dtype=scorer.dtype, seed=scorer.seed,
-                  timing={"setup_s": t_setup, "wall_s": wall, "rollouts": rollouts,
-                          "steps_per_s": rollouts * scorer.steps / max(wall - t_setup, 1e-9)})
-    return scores
+    return PopulationScores(
+        **scores, plan=scorer.plan, settings=scorer.settings, torque_limit=scorer.torque_limit, config=scorer.config,
+        gains={k: np.atleast_1d(np.asarray(v, float)) for k, v in (gains or {}).items()},
+        engine=scorer.engine, dtype=scorer.dtype, seed=scorer.seed,
+        timing={"setup_s": t_setup, "wall_s": wall, "rollouts": rollouts,
+                "steps_per_s": rollouts * scorer.steps / max(wall - t_setup, 1e-9)})
 
 
 evaluate = deprecated_alias(score_population, "spong_mj.studies.scores.scoring.evaluate", "score_population")
