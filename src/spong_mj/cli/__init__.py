@@ -21,8 +21,8 @@ from spong_mj.cli.parsing import (  # noqa: F401 (re-exported for the commands)
     positive_float,
     positive_int,
 )
-from spong_mj.core.errors import InputError
 from spong_mj.core.caches import use_compile_cache  # noqa: F401 (re-exported for the commands)
+from spong_mj.core.errors import InputError
 from spong_mj.engines.devices import use_cpu_devices
 
 
