@@ -330,3 +330,22 @@ def test_disturbed_runs_with_plant_set_keep_the_nominal_model_in_the_controller(
         for name in ("peak_torque", "peak_energy", "final_error"):
             np.testing.assert_allclose(float(getattr(run, name)), batch[name][i], rtol=1e-9, err_msg=f"{name}, m2 {m2}")
     assert batch["peak_torque"][0] != batch["peak_torque"][1]
+
+
+def test_the_capabilities_take_the_controller_first_then_keywords_only():
+    """One signature style (issue 1/5, item 4): a capability takes at most its controller (or, for a
+    population, the controller and its gains; for cards, their settings) by position, all else by keyword,
+    and every keyword has a default (but random_search's budget)."""
+    import inspect
+
+    leading = {"simulate": ["controller"], "gain_map": ["controller"], "score": ["controller"],
+               "tune": ["controller"], "random_search": ["controller"], "tune_config": ["controller"],
+               "sweep_config": ["controller"], "score_population": ["config", "gains"], "score_cards": ["settings"],
+               "basin_of_attraction": [], "rank_robustness": [], "validation_report": []}
+    for name, want in leading.items():
+        params = inspect.signature(getattr(sm, name)).parameters.values()
+        positional = [p.name for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        required = [p.name for p in params if p.default is p.empty and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)]
+        assert positional == want, name
+        assert required == (["config"] if name == "score_population" else ["evaluations"] if name == "random_search"
+                            else []), name

@@ -346,7 +346,7 @@ def test_basin_of_attraction_passes_the_commands_options_to_compute_basin(model,
 
     calls = recording(monkeypatch, basin_study, "compute_basin", "result")
     monkeypatch.setattr(basin_study.dataclasses, "replace", lambda r, **kw: (r, kw))
-    result = sm.basin_of_attraction(model, slice="q1,dq1", levels=(2.0, 500.0), window=0.5, tol=0.1, check=0,
+    result = sm.basin_of_attraction(model=model, slice="q1,dq1", levels=(2.0, 500.0), window=0.5, tol=0.1, check=0,
                                     torque_limit=100.0, box={"q1": np.float32(0.25)}, grid=3, samples=16,
                                     level_samples=8, seed=3, duration=1.0, engine="analytic", capture=20.0)
     (args, kw), = calls
@@ -355,24 +355,28 @@ def test_basin_of_attraction_passes_the_commands_options_to_compute_basin(model,
         level_range=(2.0, 500.0), seed=3, duration=1.0, torque_limit=100.0, engine="analytic", dtype="float32",
         rule=SuccessRule(window=0.5, tol=0.1), chunk=4096)
     assert result == ("result", {"capture_level": 20.0, "check": None, "rho_sweep": None})
-    sm.basin_of_attraction(model, check=0)  # the command's defaults
+    sm.basin_of_attraction(model=model, check=0)  # the command's defaults
     assert calls[1][1] == dict(box=basin.DEFAULT_BOX, slices=[tuple(s.split(",")) for s in basin.DEFAULT_SLICES],
                                grid=31, samples=2000, level_samples=2000, level_range=(1.0, 3000.0), seed=0,
                                duration=6.0, torque_limit=math.inf, engine="mjx", dtype="float32", rule=SuccessRule(),
                                chunk=4096)
     with pytest.warns(DeprecationWarning, match=r"basin_of_attraction\(slices=\.\.\.\) is deprecated: write"
                                                 r" slice=\.\.\. \(the command's --slice\)"):
-        sm.basin_of_attraction(model, slices=[("q1", "q2")], check=0)
+        sm.basin_of_attraction(model=model, slices=[("q1", "q2")], check=0)
     with pytest.warns(DeprecationWarning, match=r"level_range=\.\.\.\) is deprecated: write levels="):
-        sm.basin_of_attraction(model, level_range=(1.0, 100.0), check=0)
+        sm.basin_of_attraction(model=model, level_range=(1.0, 100.0), check=0)
     with pytest.warns(DeprecationWarning, match=r"rule=\.\.\.\) is deprecated: write window=, tol=, hold_tol="):
-        sm.basin_of_attraction(model, rule=SuccessRule(window=0.3), check=0)
+        sm.basin_of_attraction(model=model, rule=SuccessRule(window=0.3), check=0)
     assert calls[2][1]["slices"] == [("q1", "q2")] and calls[3][1]["level_range"] == (1.0, 100.0)
     assert calls[4][1]["rule"] == SuccessRule(window=0.3)
     with pytest.raises(InputError, match="give slice= or its old name slices=, not both"), \
             pytest.warns(DeprecationWarning):
-        sm.basin_of_attraction(model, slice="q1,q2", slices=["q1,q2"])
+        sm.basin_of_attraction(model=model, slice="q1,q2", slices=["q1,q2"])
     assert len(calls) == 5
+    monkeypatch.setattr("spong_mj.core.deprecation._WARNED", set())  # each old spelling warns once per process
+    with pytest.warns(DeprecationWarning, match=r"basin_of_attraction\(model\) by position is deprecated: write model="):
+        sm.basin_of_attraction(model, check=0)  # the old call: the model by position
+    assert len(calls) == 6 and calls[5][0] == (model,)
 
 
 @pytest.mark.slow
@@ -418,7 +422,7 @@ def test_rank_robustness_passes_the_commands_options_to_rank(model, monkeypatch,
     from spong_mj.studies import robustness
 
     calls = recording(monkeypatch, robustness, "rank", [])
-    sm.rank_robustness(model, vary=[("m2", 10.0, 2)], plant_set={"I2": 0.09}, obs_noise=0.01, delay=2,
+    sm.rank_robustness(model=model, vary=[("m2", 10.0, 2)], plant_set={"I2": 0.09}, obs_noise=0.01, delay=2,
                        torque_limit=50.0, map=tmp_path / "m.npz", controller="pfl1", gain={"kp": np.float32(40.0)},
                        duration=5.0, engine="analytic", dtype="float32")
     (args, kw), = calls
@@ -430,12 +434,15 @@ def test_rank_robustness_passes_the_commands_options_to_rank(model, monkeypatch,
                                                                {"kp": 40.0})],
                       feedback="zoh", torque_limit=50.0, obs_noise=0.01, delay=2, engine="analytic", dtype="float32",
                       rule=SuccessRule(), duration=5.0, progress=None)
-    sm.rank_robustness(model)  # the command's defaults
+    sm.rank_robustness(model=model)  # the command's defaults
     assert calls[1][1]["feedback"] == "continuous" and calls[1][1]["engine"] == "mjx"
     np.testing.assert_array_equal(calls[1][0][1]["I2"],
                                   robustness.plant_set_values(model, robustness.DEFAULT_VARY, {})["I2"])
-    with pytest.warns(DeprecationWarning, match=r"rank_robustness\(map_path=\.\.\.\) is deprecated: write map="):
-        sm.rank_robustness(model, want_plants, map_path="x.npz")  # the old call: model, plants
+    monkeypatch.setattr("spong_mj.core.deprecation._WARNED", set())  # each old spelling warns once per process
+    with pytest.warns(DeprecationWarning) as warned:
+        sm.rank_robustness(model, want_plants, map_path="x.npz")  # the old call: model, plants by position
+    assert sorted(str(w.message).split(" is deprecated")[0] for w in warned) == [
+        "rank_robustness(map_path=...)", "rank_robustness(model, plants) by position"]
     assert calls[2][0][1] is not None and calls[2][1]["map_path"] == "x.npz"
 
 
@@ -473,12 +480,17 @@ def test_validation_report_passes_the_commands_options_to_report(model, monkeypa
 
     calls = recording(monkeypatch, validate, "report", lambda *a: jax.config.jax_enable_x64)
     with jax.enable_x64(False):
-        assert sm.validation_report(model, states=4, seed=2, duration=0.2) is True  # report ran under x64
+        assert sm.validation_report(model=model, states=4, seed=2, duration=0.2) is True  # report ran under x64
         assert not jax.config.jax_enable_x64
     sm.validation_report()  # the command's defaults
     with pytest.warns(DeprecationWarning, match=r"validation_report\(n_states=\.\.\.\) is deprecated: write states="):
-        sm.validation_report(model, n_states=5)
-    sm.validation_report(model, 6, 1, 0.5)  # the old positional order
+        sm.validation_report(model=model, n_states=5)
+    monkeypatch.setattr("spong_mj.core.deprecation._WARNED", set())
+    with pytest.warns(DeprecationWarning, match=r"validation_report\(model, states, seed, duration\) by position is"
+                                                r" deprecated: write model=\.\.\., states=\.\.\., seed=\.\.\., duration="):
+        sm.validation_report(model, 6, 1, 0.5)  # the old positional order
+    with pytest.raises(sm.InputError, match="validation_report: seed given by position and as a keyword"):
+        sm.validation_report(model, 6, 1, seed=2)
     assert [a[1:] for a, _ in calls] == [(4, 2, 0.2), (1000, 0, 10.0), (5, 0, 10.0), (6, 1, 0.5)]
     assert calls[0][0][0] is model and calls[1][0][0].params == sm.load_model().params
     sm.validation_report(set={"I1": 0.09})

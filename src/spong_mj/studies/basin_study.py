@@ -14,6 +14,7 @@ import numpy as np
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import Capture
 from spong_mj.core.checks import real_number
+from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.studies.basin import (
     DEFAULT_BOX,
@@ -32,7 +33,8 @@ RHO_SWEEP_GRID = (tuple(np.linspace(8, 48, 11)), tuple(np.linspace(2, 14, 13))) 
 RHO_SWEEP_DURATION = 20.0  # [s] per rollout of the rho sweep's Sigma1 map, as the command runs it
 
 
-def basin_of_attraction(model=None, *, box: Mapping[str, float] | None = None, slice=None, grid: int = 31,
+@keyword_only("model")
+def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, slice=None, grid: int = 31,
                         samples: int = 2000, level_samples: int = 2000, levels: tuple[float, float] | None = None,
                         seed: int = 0, duration: float = 6.0, window: float | None = None, tol: float | None = None,
                         hold_tol: float | None = None, torque_limit: float = math.inf, capture: float | None = None,

@@ -19,6 +19,7 @@ from spong_mj.control.disturbances import delay_steps
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, ControllerConfig
 from spong_mj.core.checks import real_or_same
+from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.core.records import Record
 from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values
@@ -150,7 +151,8 @@ def _plants(who: str, plants: Mapping) -> dict[str, np.ndarray]:
     return out
 
 
-def rank_robustness(model=None, plants: Mapping[str, Sequence[float]] | None = None, *, vary=None,
+@keyword_only("model", "plants")
+def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None = None, vary=None,
                     plant_set: Mapping[str, float] | None = None, obs_noise: float = 0.0, delay: float = 0.0,
                     torque_limit: float = math.inf, feedback: str | None = None, map: str | Path | None = None,
                     controller=None, gain: Mapping[str, Any] | None = None, duration: float | None = None,
@@ -176,7 +178,7 @@ def rank_robustness(model=None, plants: Mapping[str, Sequence[float]] | None = N
     unchanged).  progress(label, row): after each candidate.
 
     Returns the candidates as `RankedCandidate`s, best first (the JSON report's rows: their as_dict()).  rank_robustness(model, plants, map_path=...) of earlier versions
-    still works (map_path= with a DeprecationWarning)."""
+    still works (the positional model, plants and map_path= each with a DeprecationWarning)."""
     import contextlib
 
     import jax

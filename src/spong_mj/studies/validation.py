@@ -14,6 +14,7 @@ from typing import Mapping
 import numpy as np
 
 from spong_mj.control.lqr import PAPER_A, PAPER_B, PAPER_K, linearize_analytic, linearize_mujoco, lqr_design
+from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.core.records import Record
 from spong_mj.core.text import table
@@ -203,7 +204,8 @@ class ValidationReport(Record):
 VALIDATE_ALIASES = {"n_states": "states"}  # the name of earlier versions (report's)
 
 
-def validation_report(model=None, states: int | None = None, seed: int = 0, duration: float = 10.0, *,
+@keyword_only("model", "states", "seed", "duration")
+def validation_report(*, model=None, states: int | None = None, seed: int = 0, duration: float = 10.0,
                       set: Mapping[str, float] | None = None, **old) -> ValidationReport:
     """Everything `python -m spong_mj.validate --json` prints, as a `ValidationReport` (`as_dict()`: the
     JSON; `format_report` gives the text); keywords: its long options with '_' for '-', and its defaults.
@@ -212,7 +214,7 @@ def validation_report(model=None, states: int | None = None, seed: int = 0, dura
     states: random states at which MuJoCo C, MJX and eqs. (1)-(2) are compared (default 1000); seed: theirs;
     duration [s]: of the passive trajectory.  MJX runs in float64 under jax.enable_x64 (the global
     flag unchanged).  validation_report(model, n_states, seed, duration) of earlier versions still works
-    (n_states= with a DeprecationWarning)."""
+    (by position, or n_states=, with a DeprecationWarning)."""
     import jax
 
     from spong_mj.studies._keywords import keyword_names, number, renamed, study_model, whole
