@@ -615,7 +615,7 @@ def api_cases() -> None:
     api("sm.score_cards(settings='abc')")
     api("sm.score_cards(settings=[])")
     # sm.basin_of_attraction
-    B = "grid=3, samples=10, level_samples=10, check=5, duration=0.5, engine='analytic', slice=['q1,q2']"
+    B = "grid=3, samples=10, level_samples=10, check=5, duration=0.5, window=0.2, engine='analytic', slice=['q1,q2']"
     api("sm.basin_of_attraction(samples=-1, grid=3, engine='analytic')")
     api("sm.basin_of_attraction(grid=0)")
     api("sm.basin_of_attraction(box='abc')")

@@ -44,3 +44,45 @@ def test_every_flag_is_a_keyword_and_every_keyword_a_flag(command, function):
                 if p.kind is not p.VAR_KEYWORD}
     keywords -= PYTHON_ONLY.get(function.__name__, set())
     assert flags == keywords, (sorted(flags - keywords), sorted(keywords - flags))
+
+
+# simulate: its flags and sm.simulate's keywords.  The gains are the law's flags (--kp ..., --gain); the
+# disturbances= keyword is the disturbance group of flags (a Disturbances); switch=False is --no-switch.
+SIMULATE_FLAGS_OF = {"--switch": {"--no-switch"}, "--disturbances": {
+    "--damping", "--coulomb", "--motor-inertia", "--position-noise", "--velocity-noise", "--torque-noise",
+    "--torque-response", "--delay", "--pulses", "--seed"}}
+SIMULATE_COMMAND_ONLY = {"--out"}  # the trajectory's file: save it from Python with spong_mj.maps.files.save_trajectory
+
+
+def test_simulate_has_a_flag_for_every_keyword_and_a_keyword_for_every_flag():
+    from spong_mj.cli import simulate
+    from spong_mj.control.laws import BUILTIN_LAWS, builtin_numbers
+
+    law_flags = {"--" + n.replace("_", "-") for n in builtin_numbers()} | {"--gain"} | {
+        "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
+    flags = _flags(simulate.main) - COMMAND_ONLY - SIMULATE_COMMAND_ONLY - law_flags
+    keywords = {"--" + n.replace("_", "-") for n, p in inspect.signature(sm.simulate).parameters.items()
+                if p.kind is not p.VAR_KEYWORD}
+    spelled = set().union(*(SIMULATE_FLAGS_OF.get(k, {k}) for k in keywords))
+    assert flags == spelled, (sorted(flags - spelled), sorted(spelled - flags))
+
+
+# score: its flags and sm.score's keywords.  The gains are the law's flags.  Command only: the cards' folder
+# (--out, --force), printing (--json), --set (from Python: model=sm.load_model(path, {NAME: value})).
+# Python only: progress (a callable) and chunk_cells (runs per compiled batch: a float32 card can differ
+# in its last bits with the batch size, so the command keeps the one default).
+SCORE_COMMAND_ONLY = {"--out", "--force", "--json", "--set"}
+SCORE_PYTHON_ONLY = {"--progress", "--chunk-cells"}
+
+
+def test_score_has_a_flag_for_every_keyword_and_a_keyword_for_every_flag():
+    from spong_mj.cli import score
+    from spong_mj.control.laws import BUILTIN_LAWS, builtin_numbers
+    from spong_mj.studies.scores.cards import SCORE_KEYWORDS
+
+    law_flags = {"--" + n.replace("_", "-") for n in builtin_numbers()} | {"--gain"} | {
+        "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
+    flags = _flags(score.main) - COMMAND_ONLY - SCORE_COMMAND_ONLY - law_flags
+    keywords = {"--" + n.replace("_", "-") for n in ("controller", *SCORE_KEYWORDS)} - SCORE_PYTHON_ONLY
+    assert flags == keywords, (sorted(flags - keywords), sorted(keywords - flags))
+    assert set(inspect.signature(sm.score).parameters) - {"options"} <= {"controller", *SCORE_KEYWORDS}

@@ -152,7 +152,13 @@ def test_score_cli_writes_cards_and_refuses_bad_input(tmp_path, command):
     assert card["version"] == leaderboard.VERSION and card["gains"]["k3"] == 40.0
     assert sm.ScoreCard.from_dict(card).as_dict() == card
     assert (out / "leaderboard_energy_k1_2_k2_2_k3_40.png").stat().st_size > 10_000
+    labelled = command("score", "--controller", "energy", "--k3", "40", "--criteria", "torque_response", "--profile",
+                       "leaderboard", "--label", "my energy", "--out", out, cwd=tmp_path)
+    assert labelled.returncode == 0, labelled.stderr
+    mine = json.loads((out / "leaderboard_my_energy.json").read_text())  # the same card, under its label
+    assert mine["label"] == "my energy" and mine["robustness"] == card["robustness"]
     for args, message in ((["--criteria", "bogus"], "criteria"), (["--kp", "3"], "give --controller too"),
+                          (["--label", "x"], "--label names the --controller's card"),
                           (["--controller", "energy", "--kp", "3"], "kp")):
         proc = command("score", *args, "--out", out, cwd=tmp_path)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

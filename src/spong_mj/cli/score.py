@@ -40,6 +40,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="score this law (built-in name or MODULE:NAME) with the gains given, instead of the"
                              " default settings")
     add_law_args(parser)
+    parser.add_argument("--label", default=None,
+                        help="with --controller: the card's label and file name (default: the law and its gains)")
     parser.add_argument("--criteria", default=",".join(CRITERIA),
                         help=f"robustness criteria, comma-separated (default all: {','.join(CRITERIA)})")
     parser.add_argument("--torque-limit", type=positive_float, default=None,
@@ -80,12 +82,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         gains = law_settings(args, law)
         config = ControllerConfig(law, **gains)
         check_law_for(law, (args.engine,), reserved=SCORE_KEYWORDS, options=dict(config.options))  # before the work
-        settings = [(f"{law.name} ({', '.join(f'{k} {v:g}' for k, v in dict(config.values).items())})", law, gains)]
+        label = args.label or f"{law.name} ({', '.join(f'{k} {v:g}' for k, v in dict(config.values).items())})"
+        settings = [(label, law, gains)]
     else:
         from spong_mj.cli import law_values
 
         if law_values(args):
             raise InputError("gains score the --controller's law: give --controller too")
+        if args.label is not None:
+            raise InputError("--label names the --controller's card: give --controller too")
         settings = default_settings()
     out = Path(args.out)
     import sys

@@ -21,12 +21,15 @@ from spong_mj.cli import (
     controller_from_args,
     disturbances_from_args,
     load_model_from_args,
+    nonnegative_float,
     plant_set_from_args,
+    positive_float,
     run,
     use_compile_cache,
 )
 from spong_mj.cli.parsing import parse_state
 from spong_mj.control.metrics import NONFINITE_TORQUE, SuccessRule
+from spong_mj.core.errors import InputError
 from spong_mj.core.files import check_writable
 from spong_mj.core.steps import steps_for
 from spong_mj.engines.rollout import ENGINES, Trajectory, check_scan_steps, simulate
@@ -101,10 +104,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--engine", choices=ENGINES, default="mujoco",
                         help="mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (default; the"
                              " summary names the path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
+    rule = SuccessRule()
+    g = parser.add_argument_group("success rule (spong_mj.SuccessRule)")
+    g.add_argument("--window", type=nonnegative_float, default=rule.window,
+                   help=f"captured: balanced over the last WINDOW s (default {rule.window:g})")
+    g.add_argument("--tol", type=positive_float, default=rule.tol,
+                   help=f"captured: angle error within TOL rad over the window (default {rule.tol:g})")
+    g.add_argument("--hold-tol", type=positive_float, default=rule.hold_tol,
+                   help="captured: the error never above HOLD_TOL rad after the last capture (default pi/2)")
+    parser.add_argument("--dtype", choices=("float32", "float64"), default=None,
+                        help="the JAX engines' precision (default float64; MuJoCo C is float64)")
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
     add_compile_cache_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
+    if args.dtype is not None and args.engine == "mujoco":
+        raise InputError(f"--dtype {args.dtype}: for the JAX engines (--engine mjx or analytic); MuJoCo C runs float64")
+    rule = SuccessRule(window=args.window, tol=args.tol, hold_tol=args.hold_tol)
     config = controller_from_args(args)
     check_law_for(config.law, (args.engine,), reserved=SIMULATE_RESERVED, options=dict(config.options))
     x0 = parse_state(args.x0)
@@ -116,14 +132,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     disturbances = disturbances_from_args(args)
     if disturbances is not None:
         disturbances.spec(args.dt).check_feedback(config.feedback)
-    if args.engine != "mujoco":
+    if args.engine != "mujoco" and args.dtype != "float32":
         import jax
 
         jax.config.update("jax_enable_x64", True)
     check_scan_steps(args.engine, steps_for(args.duration, args.dt))  # before it is announced
     announce_run(model, config, x0, args.duration, args.dt, args.engine)
-    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=SuccessRule(),
-                    controller_model=nominal, disturbances=disturbances)
+    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=rule,
+                    controller_model=nominal, disturbances=disturbances, dtype=args.dtype)
     print(summary(traj))
     if out:
         save_trajectory(out, traj)
