@@ -144,7 +144,7 @@ def verify_map(ds, n: int, *, config=None, seed: int = 0, log: Callable[[str], N
     from spong_mj.model.mjcf import load_model
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise InputError(f"verify: the number of cells must be a whole number >= 0, got {n!r}")
+        raise InputError(f"verify_map: the number of cells must be a whole number >= 0, got {n!r}")
     check_gain_map(ds, "verify_map", ": there are no verdicts to re-simulate")
     config = config or config_from_meta(ds.attrs)
     nominal = load_model(config.model, dict(config.set))
