@@ -10,20 +10,22 @@ BIN := $(VENV)/bin
 # pip where uv cannot be had
 $(BIN)/.spong_mj-installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q uv && $(BIN)/uv pip install --python $(BIN)/python -e ".[test]" \
+	$(BIN)/python -m pip install -q uv && $(BIN)/uv pip install --compile-bytecode --python $(BIN)/python -e ".[test]" \
 	  || $(BIN)/python -m pip install -e ".[test]"
 	touch $@
 
 map: $(BIN)/.spong_mj-installed
 	$(BIN)/python -m spong_mj.sweep
 
-# the tests on every core, at most 8 processes (pytest-xdist; a single test: .venv/bin/python -m pytest PATH::NAME)
+# the tests on every core, at most 8 processes (pytest-xdist), a module per process at a time (--dist loadscope:
+# its fixtures are built once, not again each time the process comes back to it); one test:
+# .venv/bin/python -m pytest PATH::NAME
 test: $(BIN)/.spong_mj-installed
-	$(BIN)/python -m pytest -n auto --maxprocesses 8
+	$(BIN)/python -m pytest -n auto --maxprocesses 8 --dist loadscope
 
 # the tests but the slow ones (marked `slow`: subprocesses, several processes, videos, big compiles): minutes
 test-fast: $(BIN)/.spong_mj-installed
-	$(BIN)/python -m pytest -n auto --maxprocesses 8 -m "not slow"
+	$(BIN)/python -m pytest -n auto --maxprocesses 8 --dist loadscope -m "not slow"
 
 # the documentation site into site/ (git-ignored); every link, anchor and image checked
 docs: $(BIN)/.spong_mj-installed

@@ -8,6 +8,9 @@ import tempfile
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# JAX's backends start here, on one CPU device: a map run in this process (gain_map splits the CPU where JAX has
+# not started) then sees the same device layout whatever test ran first (the split is tested in fresh processes)
+jax.devices()
 # the commands' persistent compilation cache: a folder of this test run's (hermetic: empty at the start), shared by
 # its processes (pytest-xdist's workers, the commands' subprocesses), so a program compiled once is loaded after
 os.environ.setdefault("SPONG_MJ_COMPILE_CACHE", tempfile.mkdtemp(prefix="spong_mj_compile_tests_"))

@@ -422,6 +422,7 @@ def test_rank_robustness_passes_the_commands_options_to_rank(model, monkeypatch,
     from spong_mj.studies import robustness
 
     calls = recording(monkeypatch, robustness, "rank", [])
+    monkeypatch.setattr(robustness, "candidates", lambda map_path: [])  # its map is checked up front: none here
     sm.rank_robustness(model=model, vary=[("m2", 10.0, 2)], plant_set={"I2": 0.09}, obs_noise=0.01, delay=2,
                        torque_limit=50.0, map=tmp_path / "m.npz", controller="pfl1", gain={"kp": np.float32(40.0)},
                        duration=5.0, engine="analytic", dtype="float32")

@@ -151,11 +151,18 @@ def test_06_binary_config(refused):
 
 @pytest.fixture(scope="module")
 def interrupted(work):
-    """A sweep stopped by Ctrl-C after a few chunks."""
-    args = ["--kp", "20:44:4", "--kd", "5:11:2", "--duration", "1", "--window", "0.5", "--engine", "analytic",
+    """A sweep stopped by Ctrl-C after 2 of its chunks (32 cells of one a chunk: at least 4 chunks on up to 8
+    CPU devices, so the stop falls part-way)."""
+    args = ["--kp", "20:44:8", "--kd", "5:11:4", "--duration", "1", "--window", "0.5", "--engine", "analytic",
             "--chunk", "1", "--no-progress", "--out", "resumed.npz"]
-    proc = sweep_stopped_after(2, signal.SIGINT, args, cwd=work)
     partial = work / "resumed.npz.partial"
+    # a fresh start even where pytest-xdist set this module's fixtures up again (`resumed` writes resumed.npz)
+    (work / "resumed.npz").unlink(missing_ok=True)
+    shutil.rmtree(partial, ignore_errors=True)
+    proc = sweep_stopped_after(2, signal.SIGINT, args, cwd=work)
+    if proc.returncode != 130:  # say what the sweep did instead
+        pytest.fail(f"the sweep was not stopped after its 2nd chunk: exit {proc.returncode}; stdout:"
+                    f" {proc.stdout[-1500:]!r}; stderr: {proc.stderr[-500:]!r}")
     return args, proc.returncode, proc.stderr, sorted(partial.glob("chunk_*.npz"))
 
 
@@ -175,7 +182,7 @@ def test_07_corrupted_chunk_is_recomputed(work, resumed):
     assert proc.returncode == 0, proc.stderr
     assert "unreadable or incomplete; computing that chunk again" in proc.stdout
     ds = open_map(work / "resumed.npz")
-    assert ds.attrs["timing"]["resumed_chunks"] == n_chunks - 1 and ds["captured"].shape == (4, 2)
+    assert ds.attrs["timing"]["resumed_chunks"] == n_chunks - 1 and ds["captured"].shape == (8, 4)
 
 
 @pytest.fixture(scope="module")

@@ -89,3 +89,14 @@ def test_bad_disturbances_are_refused_before_the_run(args, message):
     with pytest.raises(InputError) as err:
         main(["--duration", "0.01", *args])
     assert message in str(err.value)
+
+
+def test_a_run_shorter_than_the_success_window_says_so(command):
+    """Issue 31, item 10: not "did not stay balanced", which blames the controller for the run's length."""
+    proc = command("simulate", "--duration", "0.3")
+    assert proc.returncode == 0
+    assert "the run (0.3 s) is shorter than the success window (2 s), so no capture can count" in proc.stdout
+    assert "did not stay balanced" not in proc.stdout
+    longer = command("simulate", "--duration", "0.3", "--window", "0.1")
+    assert "shorter than the success window" not in longer.stdout and "did not stay balanced" in longer.stdout
+    assert "--window" in command("simulate", "--help").stdout and "--dtype" in command("simulate", "--help").stdout

@@ -15,7 +15,8 @@ from spong_mj.cli import Parser, basin, robustness, validate
 # validate's --json (printing)
 COMMAND_ONLY = {"--help", "--no-compile-cache", "--json"}
 # Python only: objects with no text form
-PYTHON_ONLY = {"rank_robustness": {"--extra", "--plants", "--progress", "--rule"}}
+PYTHON_ONLY = {"rank_robustness": {"--extra", "--plants", "--progress", "--rule", "--log"},
+               "basin_of_attraction": {"--log"}}  # log: a callable (the commands print its line on stderr)
 
 
 def _flags(main) -> set[str]:

@@ -262,7 +262,9 @@ def test_tune_reports_the_verification_and_a_resume(tmp_path, monkeypatch):
     options = dict(fixed={"kd": 8.0}, vary=(), duration=2.0, population=4, max_evaluations=4, out=tmp_path / "t")
     first: list[str] = []
     tune("pfl1", log=first.append, **options)
-    assert first == ["verifying the winner on MuJoCo C (float64): plant 1 of 1",
+    assert first == ["tuning pfl1 over kp (capture_rate; CMA-ES, population 4, up to 4 evaluations of 2 s runs on"
+                     " analytic): the first generation compiles its batch first (seconds to a minute) ...",
+                     "verifying the winner on MuJoCo C (float64): plant 1 of 1",
                      "verifying the winner on MJX (float64): one batch of 1 plant(s), compiling first"]
     again: list[str] = []
     tune("pfl1", log=again.append, **options)  # the cached verification is not run again

@@ -125,7 +125,7 @@ def test_trajectory_replay_draws_the_same_frames(pfl1_trajectory, pfl1_video, tm
 @pytest.mark.slow
 def test_png_is_the_frame_at_start(pfl1_video, tmp_path):
     out = tmp_path / "still.png"
-    render("--controller", "pfl1", "--start", 0.5, *SMALL, "--out", out)
+    render("--controller", "pfl1", "--start", 0.5, *[a for a in SMALL if a not in ("--fps", str(FPS))], "--out", out)
     still = np.asarray(Image.open(out).convert("RGB"))
     assert still.shape == (H, W, 3)
     frames = read_frames(pfl1_video[0], W, H)
@@ -240,6 +240,7 @@ BAD_INPUT = {
     "cell-too-few": (["--from-sweep", "{map}", "--cell", "30"], "--cell expects 2 comma-separated values (KP,KD)"),
     "compare-count": (["--compare", "20"], "--compare expects 2 comma-separated values (KP,KD)"),
     "gif-beside-a-frame": (["--gif", "--out", "x.png"], "--gif writes a GIF beside an .mp4 --out; --out x.png is not"),
+    "fps-to-a-frame": (["--fps", "10", "--out", "x.png"], "--fps 10: a PNG is one frame (at --start)"),
 }
 
 

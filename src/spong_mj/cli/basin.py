@@ -10,6 +10,7 @@ capture rate of a Sigma1 gain map changes with the capture level (--rho-sweep).
 from __future__ import annotations
 
 import math
+import sys
 from typing import Sequence
 
 from spong_mj.cli import (
@@ -122,11 +123,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         kp_axis, kd_axis = parse_axis(kp_text, "kp"), parse_axis(kd_text, "kd")
     model = load_model_from_args(args)
     result = basin_of_attraction(
-        model, box=box, slice=slices, grid=args.grid, samples=args.samples, level_samples=args.level_samples,
+        model=model, box=box, slice=slices, grid=args.grid, samples=args.samples, level_samples=args.level_samples,
         levels=level_range, seed=args.seed, duration=args.duration, window=args.window, tol=args.tol,
         hold_tol=args.hold_tol, torque_limit=args.torque_limit, capture=args.capture, check=args.check,
         rho_sweep=rhos, rho_sweep_grid=None if rhos is None else (kp_axis, kd_axis), out=out, force=args.force,
-        engine=args.engine, dtype=args.dtype, chunk=args.chunk)
+        engine=args.engine, dtype=args.dtype, chunk=args.chunk, log=lambda text: print(text, file=sys.stderr, flush=True))
     v, lo, hi = result.volume_estimate()
     k, n = int(result.captured.sum()), len(result.captured)
     print(f"basin volume inside the box: {v:.4g} (95 % CI {lo:.4g} .. {hi:.4g}); {k} of {n} samples captured;"

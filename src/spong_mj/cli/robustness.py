@@ -11,6 +11,7 @@ Sigma2 and energy shaping, and the most robust cell of a robustness map
 from __future__ import annotations
 
 import math
+import sys
 from typing import Sequence
 
 from spong_mj.cli import (
@@ -69,10 +70,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     varies = [parse_vary(v) for v in args.vary] if args.vary else list(robustness.DEFAULT_VARY)
     plant_set = plant_set_from_args(args)
     rows = robustness.rank_robustness(
-        args.model, set=dict(parse_assignment(s) for s in args.overrides), vary=varies, plant_set=plant_set,
+        model=args.model, set=dict(parse_assignment(s) for s in args.overrides), vary=varies, plant_set=plant_set,
         obs_noise=args.obs_noise, delay=args.delay, torque_limit=args.torque_limit, feedback=args.feedback,
         map=args.map, controller=args.controller, gain=gains, duration=args.duration, out=args.out, force=args.force,
         engine=args.engine, dtype=args.dtype, rule=SuccessRule(),
+        log=lambda text: print(text, file=sys.stderr, flush=True),
         progress=lambda label, r: print(f"  {label}: {100 * r['captured_fraction']:.0f} % of {r['n_plants']} plants",
                                         flush=True))  # r: the candidate's figures (a dict)
     feedback = args.feedback or ("zoh" if (args.obs_noise or args.delay) else "continuous")

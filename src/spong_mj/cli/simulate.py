@@ -59,6 +59,10 @@ def summary(traj: Trajectory) -> str:
         body = (f"Captured: the LQR took over at t = {float(v.t_capture):.3f} s and held"
                 f" max(|q1 - pi/2|, |q2|) <= {m['success_rule']['tol']:g} rad over the last"
                 f" {m['success_rule']['window']:g} s.")
+    elif m["duration"] < m["success_rule"]["window"]:
+        body = (f"Not captured: the run ({m['duration']:g} s) is shorter than the success window"
+                f" ({m['success_rule']['window']:g} s), so no capture can count (a longer --duration or a shorter"
+                " --window).")
     else:
         entered = f"entered balance mode {int(v.n_captures)} time(s) but " if int(v.n_captures) else ""
         body = f"Not captured: {entered}did not stay balanced to the end."

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -40,7 +40,8 @@ def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, s
                         hold_tol: float | None = None, torque_limit: float = math.inf, capture: float | None = None,
                         check: int = 500, rho_sweep=None, rho_sweep_grid=None, out: str | Path | None = None,
                         force: bool = False, engine: str = "mjx", dtype: str = "float32",
-                        set: Mapping[str, float] | None = None, chunk: int = 4096, **old) -> BasinResult:
+                        set: Mapping[str, float] | None = None, chunk: int = 4096,
+                        log: Callable[[str], None] | None = None, **old) -> BasinResult:
     """The basin of attraction of the LQR, sampled, as `python -m spong_mj.basin` computes it; keywords:
     its long options with '_' for '-', and its defaults.
 
@@ -55,7 +56,7 @@ def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, s
     rho_sweep: capture levels at which to map Sigma1's capture rate over rho_sweep_grid = (kp values,
     kd values) (default kp 8:48:11, kd 2:14:13; 20 s rollouts).  out: also write the command's files:
     the .npz and, beside it, the slices' PNG (and the rho sweep's map and PNG); an existing `out` is
-    refused before any work unless force.  engine 'mjx' or
+    refused before any work unless force.  log(text): a line before the work.  engine 'mjx' or
     'analytic', dtype 'float32' or 'float64' (float64 under jax.enable_x64, the global flag unchanged).
 
     Returns a `BasinResult`: its `check` the re-check ({'n', 'captured_fraction'}; None for check=0),
@@ -112,6 +113,10 @@ def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, s
         raise InputError(f"{who}: out {out} exists: choose another out, or give force=True to overwrite it")
     check_sample_counts(grid=grid, n_slices=len(slices), samples=samples, level_samples=level_samples, check=check)
     model = study_model(who, model, set)
+    if log:
+        n = len(slices) * grid**2 + samples + level_samples + check
+        log(f"basin: {n:,} rollouts of {duration:g} s on the {engine} engine, {chunk:,} at a time (compiled first:"
+            f" seconds){', then the capture-level map' if rho_sweep is not None else ''} ...")
     x64 = jax.enable_x64(True) if dtype == "float64" else contextlib.nullcontext()
     with x64:
         result = compute_basin(model, box=box, slices=slices, grid=grid, samples=samples, level_samples=level_samples,

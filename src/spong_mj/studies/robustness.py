@@ -159,7 +159,7 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
                     out: str | Path | None = None, force: bool = False, engine: str = "mjx", dtype: str = "float32",
                     set: Mapping[str, float] | None = None, extra: Sequence[tuple] = (),
                     rule: SuccessRule = SuccessRule(), progress: Callable[[str, dict], None] | None = None,
-                    **old) -> list["RankedCandidate"]:
+                    log: Callable[[str], None] | None = None, **old) -> list["RankedCandidate"]:
     """Gain sets ranked by the share of perturbed plants they capture, as `python -m spong_mj.robustness`
     ranks them; keywords: its long options with '_' for '-', and its defaults.
 
@@ -175,7 +175,7 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
     `duration` [s] (default CONTROLLER_DURATION, 20 s; the built-in candidates: DURATIONS); extra: more (label, law, gains) candidates.  out:
     also write the command's JSON report (an existing one refused before any work unless force).  engine
     'mjx' or 'analytic', dtype 'float32' or 'float64' (float64 under jax.enable_x64, the global flag
-    unchanged).  progress(label, row): after each candidate.
+    unchanged).  progress(label, row): after each candidate; log(text): a line before the work.
 
     Returns the candidates as `RankedCandidate`s, best first (the JSON report's rows: their as_dict()).  rank_robustness(model, plants, map_path=...) of earlier versions
     still works (the positional model, plants and map_path= each with a DeprecationWarning)."""
@@ -237,6 +237,11 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
         if plant_set is not None and not isinstance(plant_set, Mapping):
             raise InputError(f"{who}: plant_set must be a mapping NAME -> value, got {plant_set!r}")
         plants = plant_set_values(nominal, varies, {k: float(real_or_same(v)) for k, v in (plant_set or {}).items()})
+    if map_path is not None:
+        candidates(str(map_path))  # a map that cannot be read, or is no robustness map, refused before the work
+    if log:
+        n_plants = len(next(iter(plants.values()))) if plants else 1
+        log(f"ranking the candidates over {n_plants} plant(s), one compiled batch each (seconds each) ...")
     x64 = jax.enable_x64(True) if dtype == "float64" else contextlib.nullcontext()
     with x64:
         rows = rank(nominal, plants, map_path=None if map_path is None else str(map_path), extra=candidates_extra,

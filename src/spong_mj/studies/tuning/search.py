@@ -282,6 +282,10 @@ def tune(controller: "str | Law | TuneConfig" = "pfl1", *, model=None, max_evalu
             " evaluated, kept")
     state = state or {"manifest": manifest, "history": [], "restart": 0, "optimizer": pickle.dumps(_optimizer(config, 0)),
                       "evaluations": 0, "stall": 0, "restart_best": math.inf, "wall_s": 0.0}
+    if log and not state["history"]:
+        log(f"tuning {config.law.name} over {', '.join(config.names())} ({config.objective}; CMA-ES, population"
+            f" {config.population}, up to {max_evaluations:,} evaluations of {config.duration:g} s runs on"
+            f" {config.engine}): the first generation compiles its batch first (seconds to a minute) ...")
     evaluator, stop = None, "budget"  # wall_s: time in generations (compile included), over all sessions
     with precision(config.dtype):
         while True:
