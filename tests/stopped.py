@@ -1,5 +1,7 @@
 """A sweep stopped at a chosen point: the child process signals itself right after its n-th chunk is on
-disk, so the stop falls part-way however fast the machine (an outside signal races the chunks)."""
+disk, so the stop falls part-way however fast the machine (an outside signal races the chunks).  The child
+takes SIGINT as Ctrl-C even where it was started in the background (where SIGINT is ignored, and Python
+then keeps ignoring it)."""
 
 import signal
 import subprocess
@@ -7,11 +9,14 @@ import sys
 
 CHILD = """
 import os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C as at a terminal (a background job ignores it)
 from spong_mj.maps.checkpoint import ChunkStore
 save = ChunkStore.save
+sent = []
 def save_then_stop(self, *args, **kwargs):
     save(self, *args, **kwargs)
-    if len(self.done) == {n_chunks}:
+    if len(self.done) >= {n_chunks} and not sent:  # once
+        sent.append(True)
         os.kill(os.getpid(), {signal})
 ChunkStore.save = save_then_stop
 from spong_mj.cli import run

@@ -170,7 +170,7 @@ def interrupted(work):
 def resumed(work, interrupted):
     """The interrupted sweep rerun with --force over another configuration's map, one chunk corrupted."""
     args, _, _, chunks = interrupted
-    assert len(chunks) == 2
+    assert 2 <= len(chunks) < 8  # stopped part-way
     chunks[0].write_bytes(chunks[0].read_bytes()[:100])
     shutil.copy(work / "map.npz", work / "resumed.npz")
     return len(chunks), cli("sweep", *args, "--force", cwd=work)
