@@ -57,3 +57,14 @@ def without_compile_cache(monkeypatch):
     monkeypatch.setenv("SPONG_MJ_COMPILE_CACHE", "off")
     yield
     jax.config.update("jax_compilation_cache_dir", old)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules with the most `slow` tests first (their order within a module kept): pytest-xdist's
+    --dist loadscope hands out whole modules in this order, so the long ones do not start last and leave
+    one process working alone at the end."""
+    slow: dict[str, int] = {}
+    for item in items:
+        slow[item.module.__name__] = slow.get(item.module.__name__, 0) + (item.get_closest_marker("slow") is not None)
+    rank = {name: i for i, name in enumerate(sorted(slow, key=lambda name: -slow[name]))}
+    items.sort(key=lambda item: rank[item.module.__name__])

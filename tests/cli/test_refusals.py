@@ -256,6 +256,9 @@ REFUSED = {
     "tune-max-evaluations-1e12": ("tune", [*TUNE, "--max-evaluations", "1e12"], ["--max-evaluations 1,000,000,000,000"]),
     "tune-out-a-file-name": ("tune", [*TUNE[:-2], "--out", "x.json"], ["--out x.json", "folder"]),
     "tune-range-overflows": ("tune", [*TUNE, "--kd", "8", "--range", "kp=1e-300:1e300"], ["overflows"]),
+    "robustness-delay-with-continuous-feedback": ("robustness", ["--vary", "m2=±10:2", "--engine", "analytic", "--out",
+                                                                 "r.json", "--feedback", "continuous", "--delay", "0.01"],
+                                                  ["use --feedback zoh"]),
     "law-sys-exit-at-import": ("simulate", ["--controller", "refusal_exit:X", *SIM], ["called sys.exit(0)"]),
 }
 

@@ -87,3 +87,16 @@ def test_score_has_a_flag_for_every_keyword_and_a_keyword_for_every_flag():
     keywords = {"--" + n.replace("_", "-") for n in ("controller", *SCORE_KEYWORDS)} - SCORE_PYTHON_ONLY
     assert flags == keywords, (sorted(flags - keywords), sorted(keywords - flags))
     assert set(inspect.signature(sm.score).parameters) - {"options"} <= {"controller", *SCORE_KEYWORDS}
+
+
+def test_render_has_a_flag_for_every_keyword_of_sm_render():
+    """render's video flags are sm.render's keywords; the command's others simulate the runs it draws (the
+    controller's and simulate's flags) or name their source (--from-sweep, --cell, --compare, --trajectory).
+    Command only: --gif (from Python: out=[VIDEO.mp4, VIDEO.gif]) and --no-progress (progress=None).
+    Python only: runs (the Trajectory or Run objects) and progress (a callable; the command's bar)."""
+    from spong_mj.cli import render
+
+    flags = _flags(render.main)
+    keywords = {"--" + n.replace("_", "-") for n in inspect.signature(sm.render).parameters} - {"--runs", "--progress"}
+    assert keywords <= flags, sorted(keywords - flags)
+    assert {"--gif", "--no-progress", "--from-sweep", "--cell", "--compare", "--trajectory"} <= flags

@@ -201,6 +201,9 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
     choice(who, "dtype", dtype, ("float32", "float64"))
     feedback = choice(who, "feedback", feedback, FEEDBACK) if feedback is not None else (
         "zoh" if (obs_noise or delay) else "continuous")
+    if (obs_noise or delay) and feedback != "zoh":
+        raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
+                         options=("obs_noise", "delay", "feedback"))
     if not isinstance(rule, SuccessRule):
         raise InputError(f"{who}: rule must be a SuccessRule, got {rule!r}")
     candidates_extra = list(extra)
