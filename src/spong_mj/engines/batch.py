@@ -97,6 +97,13 @@ def input_dtype(name: str, dtype):
     return jnp.uint32 if name == "seed" else jnp.int32 if name == "delay" else dtype
 
 
+def check_sampled(obs_noise, delay, feedback: str) -> None:
+    """Observation noise and a measurement delay model a sampled controller: refused with continuous feedback."""
+    if (obs_noise or delay) and feedback != "zoh":
+        raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
+                         options=("obs_noise", "delay", "feedback"))
+
+
 class BatchRunner:
     """Runs batches of cells: `runner(inputs)` with inputs[name] of shape (B,) ((B, 4) for x0).
 
@@ -125,8 +132,7 @@ class BatchRunner:
         if x0 is None and not cells.x0:
             raise InputError("BatchRunner: give x0 = (q1, q2, dq1, dq2) in paper coordinates, or map it"
                              " (CellSpec(x0=True))")
-        if (noise_sigma or delay) and config.feedback != "zoh":
-            raise InputError("--obs-noise and --delay model a sampled controller: use --feedback zoh")
+        check_sampled(noise_sigma, delay, config.feedback)
         if delay < 0 or not math.isfinite(noise_sigma) or noise_sigma < 0:
             raise InputError(f"delay must be >= 0 steps and noise sigma >= 0, got {delay}, {noise_sigma}")
         for name in cells.disturb:

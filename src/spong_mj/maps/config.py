@@ -19,7 +19,7 @@ from spong_mj.core.checks import real_number, real_or_same
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import check_declared, declared, option
 from spong_mj.core.steps import steps_for
-from spong_mj.engines.batch import KERNELS
+from spong_mj.engines.batch import KERNELS, check_sampled
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.model.params import PARAM_DOCS, PLANT_AXES
 
@@ -124,9 +124,7 @@ class SweepConfig:
                              " no cell could be captured", options=("window", "duration"))
         object.__setattr__(self, "delay", float(self.delay))  # one spelling in the config's JSON
         check_delay(self.delay, self.dt, self.duration)
-        if (self.obs_noise or self.delay) and self.feedback != "zoh":
-            raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
-                             options=("obs_noise", "delay", "feedback"))
+        check_sampled(self.obs_noise, self.delay, self.feedback)
 
     @property
     def law(self) -> Law:

@@ -22,7 +22,7 @@ from spong_mj.core.checks import real_or_same
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.core.records import Record
-from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values
+from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values, check_sampled
 from spong_mj.engines.simulation import check_law_for
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
@@ -201,9 +201,7 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
     choice(who, "dtype", dtype, ("float32", "float64"))
     feedback = choice(who, "feedback", feedback, FEEDBACK) if feedback is not None else (
         "zoh" if (obs_noise or delay) else "continuous")
-    if (obs_noise or delay) and feedback != "zoh":
-        raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
-                         options=("obs_noise", "delay", "feedback"))
+    check_sampled(obs_noise, delay, feedback)
     if not isinstance(rule, SuccessRule):
         raise InputError(f"{who}: rule must be a SuccessRule, got {rule!r}")
     candidates_extra = list(extra)
