@@ -159,6 +159,7 @@ def test_score_cli_writes_cards_and_refuses_bad_input(tmp_path, command):
     assert mine["label"] == "my energy" and mine["robustness"] == card["robustness"]
     for args, message in ((["--criteria", "bogus"], "criteria"), (["--kp", "3"], "give --controller too"),
                           (["--label", "x"], "--label names the --controller's card"),
+                          (["--controller", "energy", "--label", " "], "a card's label must hold"),
                           (["--controller", "energy", "--kp", "3"], "kp")):
         proc = command("score", *args, "--out", out, cwd=tmp_path)
         assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

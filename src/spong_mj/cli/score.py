@@ -82,6 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         gains = law_settings(args, law)
         config = ControllerConfig(law, **gains)
         check_law_for(law, (args.engine,), reserved=SCORE_KEYWORDS, options=dict(config.options))  # before the work
+        if args.label is not None and not any(ch.isalnum() for ch in args.label):
+            raise InputError(f"--label {args.label!r}: a card's label must hold a letter or digit (it names the card's"
+                             " file)")
         label = args.label or f"{law.name} ({', '.join(f'{k} {v:g}' for k, v in dict(config.values).items())})"
         settings = [(label, law, gains)]
     else:
