@@ -356,6 +356,20 @@ def announce_run(model, config, x0, duration: float, dt: float, engine: str = "m
                      f" until {finish} ...\n")
 
 
+def add_success_rule_args(parser: argparse.ArgumentParser) -> None:
+    """--window, --tol, --hold-tol: the success rule (`spong_mj.SuccessRule`, its defaults)."""
+    from spong_mj.control.metrics import SuccessRule
+
+    rule = SuccessRule()
+    g = parser.add_argument_group("success rule (spong_mj.SuccessRule)")
+    g.add_argument("--window", type=nonnegative_float, default=rule.window,
+                   help=f"captured: balanced over the last WINDOW s (default {rule.window:g})")
+    g.add_argument("--tol", type=positive_float, default=rule.tol,
+                   help=f"captured: angle error within TOL rad over the window (default {rule.tol:g})")
+    g.add_argument("--hold-tol", type=positive_float, default=rule.hold_tol,
+                   help="captured: the error never above HOLD_TOL rad after the last capture (default pi/2)")
+
+
 def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
     g = parser.add_argument_group("simulation")
     g.add_argument("--duration", type=positive_float, default=duration, help=f"simulated time [s] (default {duration:g})")

@@ -17,8 +17,8 @@ from spong_mj.cli import (
     Parser,
     add_batch_args,
     add_model_args,
+    add_success_rule_args,
     load_model_from_args,
-    nonnegative_float,
     positive_float,
     positive_int,
     run,
@@ -75,9 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--levels", default="1:3000", metavar="LO:HI", help="range of those levels (default 1:3000)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=positive_float, default=6.0, help="seconds per rollout (default 6)")
-    parser.add_argument("--window", type=nonnegative_float, default=2.0)
-    parser.add_argument("--tol", type=positive_float, default=0.05)
-    parser.add_argument("--hold-tol", type=positive_float, default=math.pi / 2)
+    add_success_rule_args(parser)
     parser.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m]")
     parser.add_argument("--capture", type=positive_float, default=Capture().level,
                         help="the supervisor's capture level to compare with (default %(default)s)")

@@ -16,14 +16,13 @@ from spong_mj.cli import (
     add_model_args,
     add_plant_set_arg,
     add_run_args,
+    add_success_rule_args,
     announce_run,
     check_run_memory,
     controller_from_args,
     disturbances_from_args,
     load_model_from_args,
-    nonnegative_float,
     plant_set_from_args,
-    positive_float,
     run,
     use_compile_cache,
 )
@@ -108,14 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--engine", choices=ENGINES, default="mujoco",
                         help="mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (default; the"
                              " summary names the path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
-    rule = SuccessRule()
-    g = parser.add_argument_group("success rule (spong_mj.SuccessRule)")
-    g.add_argument("--window", type=nonnegative_float, default=rule.window,
-                   help=f"captured: balanced over the last WINDOW s (default {rule.window:g})")
-    g.add_argument("--tol", type=positive_float, default=rule.tol,
-                   help=f"captured: angle error within TOL rad over the window (default {rule.tol:g})")
-    g.add_argument("--hold-tol", type=positive_float, default=rule.hold_tol,
-                   help="captured: the error never above HOLD_TOL rad after the last capture (default pi/2)")
+    add_success_rule_args(parser)
     parser.add_argument("--dtype", choices=("float32", "float64"), default=None,
                         help="the JAX engines' precision (default float64; MuJoCo C is float64)")
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
