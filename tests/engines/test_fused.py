@@ -8,6 +8,7 @@ import pytest
 from spong_mj.cli.sweep import main
 from spong_mj.control import metrics
 from spong_mj.control import supervisor as controllers
+from spong_mj.control.disturbances import DisturbanceSpec
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import ControllerConfig, compile_controller
 from spong_mj.core.errors import InputError
@@ -111,17 +112,24 @@ def test_pallas_kernel_runs_mjx_with_varied_plants(model):
 
 
 def test_kernel_choice():
-    gains = CellSpec(gains=("kp",))
-    assert choose_kernel("auto", "analytic", gains, 0, 0.0, "gpu") == "pallas"
-    assert choose_kernel("auto", "analytic", gains, 0, 0.0, "cpu") == "xla"
-    assert choose_kernel("auto", "analytic", gains, 2, 0.0, "gpu") == "xla"
-    assert choose_kernel("auto", "mjx", gains, 0, 0.0, "gpu") == "pallas"
-    assert choose_kernel("auto", "mjx", gains, 0, 0.0, "cpu") == "xla"
-    assert choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), 0, 0.0, "gpu") == "pallas"
+    from spong_mj.control.disturbances import Disturbances, observation_disturbances
+
+    gains, none = CellSpec(gains=("kp",)), DisturbanceSpec()
+    delayed = Disturbances(delay=0.002).spec(1e-3)
+    noisy = observation_disturbances(0.01, 0.0).spec(1e-3)  # a map's obs_noise: jax.random, one cell at a time
+    assert choose_kernel("auto", "analytic", gains, none, "gpu") == "pallas"
+    assert choose_kernel("auto", "analytic", gains, none, "cpu") == "xla"
+    assert choose_kernel("auto", "analytic", gains, delayed, "gpu") == "pallas"
+    assert choose_kernel("auto", "analytic", gains, noisy, "gpu") == "xla"
+    assert choose_kernel("auto", "mjx", gains, none, "gpu") == "pallas"
+    assert choose_kernel("auto", "mjx", gains, none, "cpu") == "xla"
+    assert choose_kernel("pallas", "mjx", CellSpec(gains=("kp",), plant=("m2",)), none, "gpu") == "pallas"
     with pytest.raises(InputError, match="a mapped x0"):
-        choose_kernel("pallas", "analytic", CellSpec(x0=True), 0, 0.0, "gpu")
+        choose_kernel("pallas", "analytic", CellSpec(x0=True), none, "gpu")
+    with pytest.raises(InputError, match="not with --obs-noise"):
+        choose_kernel("pallas", "analytic", gains, noisy, "gpu")
     with pytest.raises(InputError, match="unknown"):
-        choose_kernel("cuda", "analytic", gains, 0, 0.0, "gpu")
+        choose_kernel("cuda", "analytic", gains, none, "gpu")
 
 
 @pytest.mark.slow
@@ -136,7 +144,7 @@ def test_sweep_cli_kernel_option(tmp_path, capsys):
     _, arrays, meta = map_parts(open_map(out))
     assert meta["kernel"] == "pallas" and arrays["captured"].shape == (2, 1)
     with pytest.raises(InputError, match="pallas kernel"):
-        main(["--kernel", "pallas", "--feedback", "zoh", "--delay", "0.002", "--kp", "40", "--kd", "8", "--duration", "1",
+        main(["--kernel", "pallas", "--feedback", "zoh", "--obs-noise", "0.01", "--kp", "40", "--kd", "8", "--duration", "1",
               "--window", "0.5", "--out", str(tmp_path / "m.npz")])
     assert not (tmp_path / "m.npz").exists()
 

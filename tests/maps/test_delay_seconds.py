@@ -1,5 +1,12 @@
 """One delay, in seconds, everywhere: sweep_config, the sweep's --delay, rank_robustness and the robustness
-command take seconds (a whole number of steps); maps written when sweep's delay was steps still open."""
+command take seconds (a whole number of steps); maps written when sweep's delay was steps still open.  A map's
+observation noise and delay are `Disturbances` (one delay system in the rollout); a map written through the
+rollout's former sensing path reproduces bit for bit."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +37,8 @@ def test_a_map_written_with_the_delay_in_steps_opens_with_it_in_seconds():
 
 
 def test_a_delayed_map_equals_the_delay_in_steps_of_the_engine(tmp_path):
-    """The map's delay reaches the rollout as steps: 5 ms at dt 1 ms is the engine's 5-step delay."""
+    """The map's delay reaches the rollout as the Disturbances' delay: 5 ms at dt 1 ms, five steps."""
+    from spong_mj.control.disturbances import Disturbances
     from spong_mj.engines.batch import BatchRunner, CellSpec
     from spong_mj.model.mjcf import load_model
 
@@ -39,7 +47,8 @@ def test_a_delayed_map_equals_the_delay_in_steps_of_the_engine(tmp_path):
     config = sweep_config("pfl1", kp=[30.0, 44.0], kd=[9.0], duration=3.0, window=0.5, delay=0.005, feedback="zoh",
                           engine="analytic", dtype="float64")
     runner = BatchRunner(load_model(), config.controller_config(), CellSpec(gains=("kp", "kd")), duration=3.0,
-                         x0=config.x0, engine="analytic", dtype="float64", rule=config.rule(), delay=5)
+                         x0=config.x0, engine="analytic", dtype="float64", rule=config.rule(),
+                         disturbances=Disturbances(delay=0.005))
     import jax
 
     with jax.enable_x64(True):
@@ -55,3 +64,62 @@ def test_rank_robustness_takes_the_delay_in_seconds_and_refuses_a_fraction_of_a_
         rank_robustness(delay=0.0015)
     with pytest.raises(InputError, match=r"^rank_robustness: delay must be a finite number >= 0, got -1"):
         rank_robustness(delay=-1)
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_a_noisy_delayed_map_written_through_the_former_sensing_path_is_reproduced_bit_for_bit():
+    """sweeps/reference/noisy_delayed_pfl1.npz was written by the rollout's former sensing path (commit c290642:
+    jax.random noise in its own branch, a delay as a static history): 3 x 2 gains x 2 plants x 2 noise seeds,
+    zoh, obs_noise 0.02, delay 4 ms, 8 s, analytic float32.  Computed anew from its metadata (a fresh process,
+    the command's devices), every field of every cell is the same."""
+    script = """
+import sys, numpy as np, spong_mj as sm
+ref = sm.open_map(sys.argv[1])
+config = sm.config_from_meta(ref.attrs)
+assert config.obs_noise == 0.02 and config.delay == 0.004 and config.noise_samples == 2, config
+ds = sm.gain_map(config, compile_cache=False)
+for name in ref.data_vars:
+    np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=name)
+print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    proc = subprocess.run([sys.executable, "-c", script, str(ROOT / "sweeps" / "reference" / "noisy_delayed_pfl1.npz")],
+                          capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "cells 24 captured 7" in proc.stdout
+
+
+def test_a_delayed_map_is_verified_on_mujoco_c_with_the_same_delay():
+    """MuJoCo C runs the map's delay (the Disturbances' delay): a float64 map of a 5 ms delay agrees with it on
+    every cell; its observation noise (jax.random) it does not draw, and says so."""
+    from spong_mj.maps.analysis import simulate_cell, verify_map
+
+    ds = gain_map("pfl1", kp=[24.0, 36.0, 48.0], kd=[6.0, 9.0], duration=4.0, window=0.5, delay=0.005, feedback="zoh",
+                  engine="analytic", dtype="float64")
+    report = verify_map(ds, 6)
+    assert report.n == 6 and report.agree == 6, report
+    assert ds["captured"].values.any() and not ds["captured"].values.all()  # both verdicts checked
+    noisy = sweep_config("pfl1", kp=[24.0], obs_noise=0.01, feedback="zoh")
+    with pytest.raises(InputError, match="^re-simulating on MuJoCo C: a map's observation noise is drawn by jax.random"):
+        simulate_cell(noisy, {"kp": 24.0})
+
+
+def test_the_jax_noise_generator_is_the_jax_engines_measurement_noise_only():
+    import spong_mj as sm
+    from spong_mj.control.disturbances import Disturbances, observation_disturbances
+
+    d = observation_disturbances(0.02, 0.004)
+    assert (d.position_noise, d.velocity_noise, d.delay, d.noise_generator) == (0.02, 0.02, 0.004, "jax")
+    assert observation_disturbances(0.0, 0.004).noise_generator == "counter"
+    with pytest.raises(InputError, match="^noise_generator 'jax' draws the measurement noise only"):
+        Disturbances(torque_noise=0.1, noise_generator="jax")
+    with pytest.raises(InputError, match=r"^noise_generator 'numpy': allowed counter, jax$"):
+        Disturbances(noise_generator="numpy")
+    with pytest.raises(InputError, match="^noise_generator 'jax' .* runs on the JAX engines"):
+        sm.simulate("pfl1", duration=0.1, feedback="zoh", disturbances=d)
+    with pytest.raises(InputError, match="not with --obs-noise"):
+        gain_map("pfl1", kp=[24.0], kd=[6.0], duration=1.0, window=0.5, obs_noise=0.01, feedback="zoh", kernel="pallas",
+                 engine="analytic")

@@ -162,8 +162,9 @@ class MapReplay:
         if others:
             raise InputError(f"--from-sweep replays gain cells; {path} also has axes {', '.join(others)}"
                              " (plant variations or noise seeds)")
-        if self.config.obs_noise or self.config.delay:
-            raise InputError("--from-sweep re-simulates on MuJoCo C, which has no observation noise or delay here")
+        if self.config.obs_noise:
+            raise InputError("--from-sweep re-simulates on MuJoCo C, which does not draw a map's observation noise"
+                             " (jax.random)")
         c = self.config
         self.nominal = load_model(c.model, dict(c.set))
         self.plant = load_model(c.model, {**dict(c.set), **dict(c.plant_set)}) if c.plant_set else self.nominal

@@ -15,7 +15,9 @@ Loop (a sampled controller, feedback 'zoh'):
 - a measurement delay of a whole number of steps (positions and velocities);
 - the actuator: a first-order torque response tau = k tau_des + (1 - k) tau_prev (tau_prev:
   the previously applied torque), then Gaussian torque noise, then the torque limit.
-Noise and pulses come from `spong_mj.control.noise` (counter-based, per cell seed and step).
+Noise and pulses come from `spong_mj.control.noise` (counter-based, per cell seed and step); the
+measurement noise of a gain map's `obs_noise` is drawn by `jax.random` instead (noise_generator 'jax',
+the JAX engines only), as those maps always drew it, so that a map written before reproduces.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ from spong_mj.core.namespace import namespace
 from spong_mj.core.options import check_declared, declared, option
 
 GEAR_RATIO = 6.0  # the leaderboard plant's gear ratio (double_pendulum model_parameters gr)
+# the measurement noise's draws: 'counter' (spong_mj.control.noise, the same on every engine), 'jax'
+# (jax.random.normal(fold_in(PRNGKey(seed), k), (4,)): a gain map's obs_noise, on the JAX engines' xla kernel)
+NOISE_GENERATORS = ("counter", "jax")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -77,6 +82,7 @@ class DisturbanceSpec(NamedTuple):
     actuator: bool = False  # torque response and torque noise
     max_delay: int = 0  # steps of measurement history kept
     pulses: Pulses | None = None
+    jax_noise: bool = False  # the measurement noise drawn by jax.random (noise_generator 'jax')
 
     @property
     def sampled(self) -> bool:
@@ -92,9 +98,12 @@ class DisturbanceSpec(NamedTuple):
     def union(self, other: "DisturbanceSpec") -> "DisturbanceSpec":
         if self.pulses and other.pulses and self.pulses != other.pulses:
             raise InputError("disturbances with different pulse definitions cannot share a batch")
+        if self.sensor_noise and other.sensor_noise and self.jax_noise != other.jax_noise:
+            raise InputError("measurement noise of both noise generators cannot share a batch")
         return DisturbanceSpec(self.friction or other.friction, self.motor or other.motor,
                                self.sensor_noise or other.sensor_noise, self.actuator or other.actuator,
-                               max(self.max_delay, other.max_delay), self.pulses or other.pulses)
+                               max(self.max_delay, other.max_delay), self.pulses or other.pulses,
+                               self.jax_noise or other.jax_noise)
 
 
 NO_DISTURBANCE = DisturbanceSpec()
@@ -125,7 +134,8 @@ class Disturbances:
     """Disturbances of one run (all off by default).  damping, coulomb: (joint 1, joint 2) [N m s/rad],
     [N m]; motor_inertia [kg m^2]; position_noise [rad] and velocity_noise [rad/s]: standard
     deviations of the measured state; torque_noise [N m]; torque_response: k (1: ideal); delay
-    [s]: a whole number of steps; pulses: a `Pulses` or None; seed: of the noise and pulses."""
+    [s]: a whole number of steps; pulses: a `Pulses` or None; seed: of the noise and pulses;
+    noise_generator: of the measurement noise (NOISE_GENERATORS; 'jax': a gain map's obs_noise)."""
 
     damping: tuple[float, float] = option((0.0, 0.0), kind="pair", unit="N m s/rad", metavar="B1,B2",
                                           help="viscous damping of the shoulder, elbow")
@@ -142,6 +152,9 @@ class Disturbances:
     pulses: Pulses | None = option(None, kind="pulses", optional=True, cli=False,
                                    help="Gaussian torque pulses (a Pulses), drawn from the seed as the leaderboard draws them")
     seed: int = option(0, kind="whole", minimum=0, cli=False, help="seed of the noise and the pulses")
+    noise_generator: str = option("counter", kind="choice", choices=NOISE_GENERATORS, cli=False,
+                                  help="the measurement noise's draws: counter (spong_mj.control.noise, every engine)"
+                                       " or jax (jax.random, as a gain map's obs_noise: the JAX engines only)")
 
     def __post_init__(self) -> None:
         for name in ("damping", "coulomb"):
@@ -157,6 +170,11 @@ class Disturbances:
             raise InputError(f"seed must be a whole number in [0, 2^32), got {self.seed!r}")
         if self.pulses is not None and not isinstance(self.pulses, Pulses):
             raise InputError(f"pulses must be a spong_mj.Pulses or None, got {self.pulses!r}")
+        spec = dict((n, s) for n, s, _ in declared(Disturbances))["noise_generator"]
+        check_declared("noise_generator", spec, self.noise_generator)
+        if self.noise_generator == "jax" and (self.torque_noise or self.pulses):
+            raise InputError("noise_generator 'jax' draws the measurement noise only: torque noise and pulses"
+                             " need noise_generator 'counter'", options=("noise_generator",))
 
     def delay_steps(self, dt: float) -> int:
         return delay_steps(self.delay, dt)
@@ -165,7 +183,8 @@ class Disturbances:
         return DisturbanceSpec(friction=any(self.damping) or any(self.coulomb), motor=self.motor_inertia > 0,
                                sensor_noise=self.position_noise > 0 or self.velocity_noise > 0,
                                actuator=self.torque_response != 1.0 or self.torque_noise > 0,
-                               max_delay=self.delay_steps(dt), pulses=self.pulses)
+                               max_delay=self.delay_steps(dt), pulses=self.pulses,
+                               jax_noise=self.noise_generator == "jax")
 
     def values(self, dt: float) -> DisturbanceValues:
         return DisturbanceValues(*self.damping[:1], self.damping[1], *self.coulomb, self.motor_inertia,
@@ -179,7 +198,15 @@ class Disturbances:
 
     @property
     def active(self) -> bool:
-        return self != Disturbances(seed=self.seed)
+        return self != Disturbances(seed=self.seed, noise_generator=self.noise_generator)
+
+
+def observation_disturbances(obs_noise: float, delay: float) -> Disturbances:
+    """A gain map's (or a robustness ranking's) observation noise and delay as Disturbances: obs_noise, the
+    std of each measured angle [rad] and rate [rad/s], drawn by jax.random as those maps always drew it
+    (noise_generator 'jax'), and the delay [s]."""
+    return Disturbances(position_noise=obs_noise, velocity_noise=obs_noise, delay=delay,
+                        noise_generator="jax" if obs_noise else "counter")
 
 
 def delay_steps(delay: float, dt: float) -> int:

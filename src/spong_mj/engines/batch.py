@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -37,7 +36,6 @@ from spong_mj.engines.fused import BLOCK, fused_cells, python_numbers
 from spong_mj.engines.mjx_model import with_component
 from spong_mj.engines.rollout import (
     Plant,
-    Sensing,
     cast_floats,
     check_dtype,
     make_plant,
@@ -116,7 +114,7 @@ class BatchRunner:
     def __init__(
         self, model: AcrobotModel, config: ControllerConfig, cells: CellSpec, *, duration: float, dt: float = 1e-3,
         x0=None, engine: str = "mjx", dtype="float32", rule: SuccessRule = SuccessRule(),
-        noise_sigma: float = 0.0, delay: int = 0, unroll: int = 1, controller_params: AcrobotParams | None = None,
+        unroll: int = 1, controller_params: AcrobotParams | None = None,
         kernel: str = "auto", disturbances: Disturbances | None = None, disturbance: DisturbanceSpec = NO_DISTURBANCE,
         costs: CostSpec | None = None, programs: str | Path | None | bool = True,
     ):
@@ -132,9 +130,6 @@ class BatchRunner:
         if x0 is None and not cells.x0:
             raise InputError("BatchRunner: give x0 = (q1, q2, dq1, dq2) in paper coordinates, or map it"
                              " (CellSpec(x0=True))")
-        check_sampled(noise_sigma, delay, config.feedback)
-        if delay < 0 or not math.isfinite(noise_sigma) or noise_sigma < 0:
-            raise InputError(f"delay must be >= 0 steps and noise sigma >= 0, got {delay}, {noise_sigma}")
         for name in cells.disturb:
             if name not in VALUE_DEFAULTS:
                 raise InputError(f"cannot map disturbance {name!r}; allowed: {', '.join(VALUE_DEFAULTS)}")
@@ -144,7 +139,7 @@ class BatchRunner:
         self.dtype = check_dtype(dtype)
         self.cells = cells
         self.devices = jax.local_devices()  # this process's devices (all of them without jax.distributed)
-        self.kernel = choose_kernel(kernel, engine, cells, delay, noise_sigma, self.devices[0].platform,
+        self.kernel = choose_kernel(kernel, engine, cells, disturbance, self.devices[0].platform,
                                     fused=config.law.supports("fused"))
         check_law(config.law, paths=("jax", "fused") if self.kernel == "pallas" else ("jax",),
                   options=dict(config.options))
@@ -156,9 +151,7 @@ class BatchRunner:
         self.law, self.rule = law, rule
         base_gains = cast_floats(gains, self.dtype)
         nominal = cast_floats(nominal, self.dtype)
-        sensing = Sensing(delay=int(delay), noisy=noise_sigma > 0)
         own_model = bool(cells.plant) or controller_params is not None
-        sigma = jnp.asarray(noise_sigma, self.dtype)
         n_steps = self.n_steps
         dtype = self.dtype
         pallas = self.kernel == "pallas"
@@ -183,8 +176,8 @@ class BatchRunner:
         # what the program depends on besides the code and the inputs' shapes (`spong_mj.engines._compile.programs`)
         self._program = dict(model=(model_digest(model.mj), model.params, model.torque_range), config=config,
                              cells=cells, duration=duration, dt=dt, x0=x0_fixed, engine=engine,
-                             dtype=str(np.dtype(self.dtype)), rule=rule, noise_sigma=float(noise_sigma),
-                             delay=int(delay), unroll=unroll, controller_params=controller_params, kernel=self.kernel,
+                             dtype=str(np.dtype(self.dtype)), rule=rule, unroll=unroll,
+                             controller_params=controller_params, kernel=self.kernel,
                              disturbances=disturbances, disturbance=disturbance, costs=costs)
         self.programs = program_cache(programs)
         self.program = None  # how the last compile got its program: 'loaded', 'exported', 'traced'
@@ -194,15 +187,14 @@ class BatchRunner:
             eng, plant, controller_plant = plants()
             g = with_values(base_gains, {k: values[k] for k in cells.gains})
             p = plant_with_params(plant, model, {k: values[k] for k in cells.plant}, dtype) if cells.plant else plant
-            key = (jax.random.PRNGKey(values["seed"] if cells.seed else 0)) if sensing.noisy else None
             # one cell under vmap (scalars), a block of cells in the fused kernel
             shape = next((jnp.shape(v) for k, v in values.items() if k != "x0"), ())
             start = values["x0"] if cells.x0 else Vec(jnp.full(shape, v, dtype) for v in x0_fixed)
             dv = base._replace(**{k: values[k] for k in cells.disturb},
                                **({"seed": values["seed"]} if cells.seed else {}))
-            out = rollout(eng, law, rule, n_steps, dt, False, p, g, nominal, start, sensing=sensing,
-                          noise_sigma=sigma, key=key, controller_plant=controller_plant, unroll=unroll,
-                          disturbance=disturbance, dvalues=dv, costs=costs)
+            out = rollout(eng, law, rule, n_steps, dt, False, p, g, nominal, start,
+                          controller_plant=controller_plant, unroll=unroll, disturbance=disturbance, dvalues=dv,
+                          costs=costs)
             return out[0] if costs is None else Verdict(*out[0]) + tuple(out[2])
 
         self.cell = cell  # values -> Verdict: one cell under vmap, a block of cells in the fused kernel
@@ -283,15 +275,15 @@ class BatchRunner:
 KERNELS = ("auto", "xla", "pallas")
 
 
-def choose_kernel(kernel: str, engine: str, cells: CellSpec, delay: int, noise_sigma: float, platform: str,
+def choose_kernel(kernel: str, engine: str, cells: CellSpec, disturbance: DisturbanceSpec, platform: str,
                   fused: bool = True) -> str:
     """'xla' (jit(vmap(rollout))) or 'pallas' (`spong_mj.engines.fused`: maps of gains and plant parameters on
-    either engine, no sensing, a law whose paths include 'fused').  auto picks pallas on a GPU when the
-    batch is one the kernel runs."""
+    either engine, with the disturbances but jax.random's measurement noise, a law whose paths include
+    'fused').  auto picks pallas on a GPU when the batch is one the kernel runs."""
     if kernel not in KERNELS:
         raise InputError(f"kernel {kernel!r} unknown; allowed: {', '.join(KERNELS)}")
     unsupported = [why for why, bad in (("a mapped x0", cells.x0),
-                                        ("--obs-noise", noise_sigma > 0), ("--delay", delay > 0),
+                                        ("--obs-noise", disturbance.sensor_noise and disturbance.jax_noise),
                                         ("a law without a fused path", not fused))
                    if bad]
     if kernel == "pallas" and unsupported:

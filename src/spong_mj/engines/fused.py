@@ -12,9 +12,8 @@ values and to write the verdicts.
 
 What it runs: cells that map gains, plant parameters and the disturbances of
 `spong_mj.control.disturbances` (scalars per cell; their noise and pulses drawn in the kernel
-from the cell's seed and step, `spong_mj.control.noise`), not the legacy sensing of
---obs-noise / --delay (jax.random, an array history); everything else of a cell is a
-compile-time constant.  Either engine: MJX's terms run as their flat program
+from the cell's seed and step, `spong_mj.control.noise`), not a map's --obs-noise (drawn by
+jax.random, one cell at a time); everything else of a cell is a compile-time constant.  Either engine: MJX's terms run as their flat program
 (`spong_mj.engines.mjx_model.mjx_flat_terms`), the model's constants folded in and a mapped
 plant parameter's field component an input.  On CPU the kernel runs in Pallas'
 interpreter (tests).

@@ -71,11 +71,12 @@ class Engine(NamedTuple):
     passive: bool = False
 
 
-class Sensing(NamedTuple):
-    """Static description of what the controller sees: state `delay` steps old, plus noise if `noisy`."""
-
-    delay: int = 0
-    noisy: bool = False
+def jax_sensor_noise(values: DisturbanceValues, k, dtype):
+    """Step k's noise on the measured (q1, q2, dq1, dq2) drawn by jax.random (a Disturbances' noise_generator
+    'jax', a gain map's obs_noise): normal(fold_in(PRNGKey(seed), k), (4,)) scaled by the deviations."""
+    z = jax.random.normal(jax.random.fold_in(jax.random.PRNGKey(values.seed), k), (4,), dtype)
+    sig = (values.position_noise, values.position_noise, values.velocity_noise, values.velocity_noise)
+    return Vec(s * zi for s, zi in zip(sig, as_vec(z)))
 
 
 def plant_terms(engine: Engine, plant: Plant, x):
@@ -117,8 +118,7 @@ class Carry(NamedTuple):
 
 def rollout(
     engine: Engine, law: Loop, rule: SuccessRule, n_steps: int, dt: float, record: bool,
-    plant: Plant, gains: Gains, nominal: Nominal, x0,
-    sensing: Sensing = Sensing(), noise_sigma=0.0, key=None, controller_plant: Plant | None = None,
+    plant: Plant, gains: Gains, nominal: Nominal, x0, controller_plant: Plant | None = None,
     unroll: int = 1, disturbance: DisturbanceSpec = NO_DISTURBANCE, dvalues: DisturbanceValues | None = None,
     costs: "CostSpec | None" = None,
 ):
@@ -127,10 +127,10 @@ def rollout(
     Returns (Verdict, trajectory), trajectory = (x, tau, mode, energy) per sample
     k = 0..n_steps when `record`, else None; with `costs` (a static
     `spong_mj.control.leaderboard.CostSpec`) (Verdict, trajectory, Costs).  Pure: jit/vmap it at the call site.
-    With sensing (delay/noise) the controller evaluates its torque once per step
-    at the sensed state with `controller_plant`'s terms (default: the plant's).
     disturbance (static) and dvalues: the `spong_mj.control.disturbances` disturbances and their values;
-    the controller never sees the plant's disturbance forces.
+    the controller never sees the plant's disturbance forces.  With a sampled controller's disturbances
+    (measurement noise or delay, the actuator's response) the controller evaluates its torque once per
+    step at the sensed state with `controller_plant`'s terms (default: the plant's).
     unroll: RK4 steps per iteration of the loop (lets XLA fuse several steps).
 
     x0: (4,) or a Vec of four components, each a scalar or an array of cells (the
@@ -145,18 +145,17 @@ def rollout(
     dtype = x0.dtype
     cell_shape = jnp.shape(tuple.__getitem__(x0, 0))
     dist, dv = disturbance, dvalues if dvalues is not None else DisturbanceValues()
-    sensed = sensing.delay > 0 or sensing.noisy or dist.sampled
-    if sensed and law.feedback != "zoh":
+    if (sensed := dist.sampled) and law.feedback != "zoh":
         raise ValueError("delay, measurement noise and the actuator's response model a sampled controller:"
                          " use feedback 'zoh'")
+    if dist.jax_noise and cell_shape != ():
+        raise ValueError("noise_generator 'jax' (jax.random) draws one cell's noise: not in the fused kernel")
     own_model = controller_plant is not None
     controller_model = controller_plant if own_model else plant
-    if sensing.delay and dist.max_delay:
-        raise ValueError("give the delay once: as sensing (steps) or as a disturbance")
-    n_history = max(sensing.delay, dist.max_delay)
     pulses = disturb.pulse_parameters(dist.pulses, dv, dtype) if dist.pulses else None
 
-    ring = n_history and dist.max_delay and cell_shape == ()  # one cell (under vmap): a ring buffer
+    n_history = dist.max_delay
+    ring = n_history and cell_shape == ()  # one cell (under vmap): a ring buffer
 
     def delayed(x, history, k):
         """The state `delay` steps ago (x0 before the run had as many) and the new history.
@@ -169,20 +168,17 @@ def rollout(
             back = history[jnp.remainder(k - dv.delay, n_history)]
             y = VEC.where(dv.delay == 0, x, as_vec(back))
             return y, history.at[jnp.remainder(k, n_history)].set(x.stacked())
-        if not dist.max_delay:  # the sensing delay: a static number of steps
-            y = history[0]
-        else:
-            y = x
-            for j, old in enumerate(history):  # history[j]: n_history - j steps ago
-                y = VEC.where(dv.delay == n_history - j, old, y)
+        y = x
+        for j, old in enumerate(history):  # history[j]: n_history - j steps ago
+            y = VEC.where(dv.delay == n_history - j, old, y)
         return y, history[1:] + (x,)
 
     def sensed_torque(x, mode_prev, k, history, z):
         """Mode and torque at sample k from the sensed (delayed, noisy) state; the new history."""
         y, history = delayed(x, history, k)
-        if sensing.noisy:
-            y = y + as_vec(noise_sigma * jax.random.normal(jax.random.fold_in(key, k), (4,), dtype))
-        if dist.sensor_noise:
+        if dist.sensor_noise and dist.jax_noise:
+            y = y + jax_sensor_noise(dv, k, dtype)
+        elif dist.sensor_noise:
             y = y + Vec(disturb.sensor_noise(dv, z))
         mode = supervisor.next_mode(mode_prev, y, law, gains, nominal)
         if not sensed:
@@ -221,7 +217,8 @@ def rollout(
 
     def body(carry: Carry, k):
         x = carry.x
-        z = disturb.standard_normals(dv, k, dtype) if dist.sensor_noise or dist.actuator else None
+        counter_noise = (dist.sensor_noise and not dist.jax_noise) or dist.actuator
+        z = disturb.standard_normals(dv, k, dtype) if counter_noise else None
         mode, tau, history = sensed_torque(x, carry.mode, k, carry.history, z)
         if dist.actuator:
             tau = disturb.actuate(dv, tau, carry.tau_prev, z, gains.torque_lo, gains.torque_hi)
@@ -251,8 +248,8 @@ def rollout(
     return verdict, traj, leaderboard.finish_costs(carry.costs, costs)
 
 
-rollout_jit = jax.jit(rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "sensing",
-                                                "unroll", "disturbance", "costs"))
+rollout_jit = jax.jit(rollout, static_argnames=("engine", "law", "rule", "n_steps", "dt", "record", "unroll",
+                                                "disturbance", "costs"))
 
 
 def cast_floats(tree, dtype):
@@ -359,6 +356,9 @@ def simulate(
     duration, dt = float(real_number(duration)), float(real_number(dt))  # NumPy scalars as Python floats
     if disturbances is not None:
         disturb.check_delay(disturbances.delay, dt, duration)
+        if engine == "mujoco" and disturbances.noise_generator == "jax":
+            raise InputError("noise_generator 'jax' (jax.random's draws) runs on the JAX engines: engine mjx or"
+                             " analytic, or noise_generator 'counter'", options=("noise_generator", "engine"))
     x0 = check_state(x0)
     own_model = controller_model is not None and controller_model is not model
     ctrl_params = controller_model.params if own_model else model.params

@@ -90,13 +90,14 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
 
     config: the map's SweepConfig.  cell: the cell's gain values and plant factors (names as the
     map's axes).  The controller keeps the nominal model (`nominal`, loaded if not given) while the
-    plant gets set, plant_set and the factors.
+    plant gets set, plant_set and the factors; a delay is the map's (MuJoCo C runs the same disturbance).
     """
     from spong_mj.engines.rollout import simulate
     from spong_mj.model.mjcf import load_model
 
-    if config.obs_noise or config.delay:
-        raise InputError("re-simulating on MuJoCo C: it has no observation noise or delay here")
+    if config.obs_noise:
+        raise InputError("re-simulating on MuJoCo C: a map's observation noise is drawn by jax.random, which"
+                         " MuJoCo C does not draw")
     nominal = nominal or load_model(config.model, dict(config.set))
     gains = {k: v for k, v in cell.items() if k not in PLANT_AXES and k != "seed"}
     plant = {k: v * getattr(nominal.params, k) for k, v in cell.items() if k in PLANT_AXES}
@@ -104,7 +105,8 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
     plant_model = load_model(config.model, {**dict(config.set), **dict(config.plant_set), **plant}) if varied \
         else nominal
     return simulate(plant_model, config.controller_config(gains), np.asarray(config.x0), config.duration, config.dt,
-                    engine="mujoco", rule=config.rule(), controller_model=nominal)
+                    engine="mujoco", rule=config.rule(), controller_model=nominal,
+                    disturbances=config.disturbances() if config.delay else None)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from spong_mj.control.disturbances import check_delay, delay_steps
+from spong_mj.control.disturbances import Disturbances, check_delay, delay_steps, observation_disturbances
 from spong_mj.control.laws import Law, builtin_numbers, describe_parameters, law_spec, resolve_law
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, Capture, ControllerConfig
@@ -62,7 +62,7 @@ class SweepConfig:
     engine: str = option("mjx", kind="choice", choices=ENGINES, help="mjx (default) or analytic (pure JAX eqs. 1-2)")
     kernel: str = option("auto", kind="choice", choices=KERNELS,
                          help="xla (jit of vmap) or pallas (one fused GPU kernel, either engine); auto (default):"
-                              " pallas on a GPU where it applies (no --delay/--obs-noise), else xla")
+                              " pallas on a GPU where it applies (no --obs-noise), else xla")
     dtype: str = option("float32", kind="choice", choices=DTYPES, help="default float32")
     chunk: int | None = option(None, kind="whole", minimum=0, strict=True, optional=True,
                                help="cells per batch (default: 256 per CPU; per GPU 65536, 4194304 in the pallas kernel)")
@@ -172,6 +172,10 @@ class SweepConfig:
     def delay_steps(self) -> int:
         """The delay as the whole number of steps it must be."""
         return delay_steps(self.delay, self.dt)
+
+    def disturbances(self) -> Disturbances:
+        """The map's observation noise and delay as the rollout's Disturbances."""
+        return observation_disturbances(self.obs_noise, self.delay)
 
     def rule(self) -> SuccessRule:
         return SuccessRule(window=self.window, tol=self.tol, hold_tol=self.hold_tol)

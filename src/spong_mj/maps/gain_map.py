@@ -211,8 +211,8 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     cells = CellSpec(gains=gain_names, plant=plant_names, seed=config.obs_noise > 0)
     runner = BatchRunner(
         plant_model, config.controller_config(), cells, duration=config.duration, dt=config.dt, x0=config.x0,
-        engine=config.engine, dtype=config.dtype, rule=config.rule(), noise_sigma=config.obs_noise,
-        delay=config.delay_steps(), unroll=config.unroll, kernel=config.kernel,
+        engine=config.engine, dtype=config.dtype, rule=config.rule(), disturbances=config.disturbances(),
+        unroll=config.unroll, kernel=config.kernel,
         controller_params=model.params if (config.plant_set or config.vary) else None,
     )
     nominal_values = {name: getattr(plant_model.params, name) for name in plant_names}

@@ -15,7 +15,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from spong_mj.control.disturbances import delay_steps
+from spong_mj.control.disturbances import delay_steps, observation_disturbances
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, ControllerConfig
 from spong_mj.core.checks import real_or_same
@@ -61,7 +61,7 @@ def plants_captured(model, law, gains: dict, plants: dict[str, np.ndarray], *, d
     n = len(next(iter(plants.values())))
     cells = CellSpec(plant=tuple(plants), seed=obs_noise > 0)
     runner = BatchRunner(model, config, cells, duration=duration, dt=DT, x0=(-math.pi / 2 + 0.1, 0.0, 0.0, 0.0),
-                         engine=engine, dtype=dtype, rule=rule, noise_sigma=obs_noise, delay=delay_steps(delay, DT),
+                         engine=engine, dtype=dtype, rule=rule, disturbances=observation_disturbances(obs_noise, delay),
                          controller_params=model.params)
     inputs = dict(plants)
     if cells.seed:
