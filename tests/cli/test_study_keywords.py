@@ -19,13 +19,13 @@ PYTHON_ONLY = {"rank_robustness": {"--extra", "--plants", "--progress", "--rule"
                "basin_of_attraction": {"--log"}}  # log: a callable (the commands print its line on stderr)
 
 
-def _flags(main) -> set[str]:
-    """The long flags of a command's parser, as its main builds it (stopped at parsing)."""
-    seen = set()
+def _parser(main) -> Parser:
+    """A command's parser, as its main builds it (stopped at parsing)."""
+    seen = []
     original = Parser.parse_args
 
     def capture(self, args=None, namespace=None):
-        seen.update(max(a.option_strings, key=len) for a in self._actions if a.option_strings)
+        seen.append(self)
         raise SystemExit(0)
 
     Parser.parse_args = capture
@@ -34,7 +34,12 @@ def _flags(main) -> set[str]:
             main([])
     finally:
         Parser.parse_args = original
-    return seen
+    return seen[0]
+
+
+def _flags(main) -> set[str]:
+    """The long flags of a command's parser."""
+    return {max(a.option_strings, key=len) for a in _parser(main)._actions if a.option_strings}
 
 
 @pytest.mark.parametrize("command, function", [(basin, sm.basin_of_attraction), (robustness, sm.rank_robustness),
@@ -45,6 +50,44 @@ def test_every_flag_is_a_keyword_and_every_keyword_a_flag(command, function):
                 if p.kind is not p.VAR_KEYWORD}
     keywords -= PYTHON_ONLY.get(function.__name__, set())
     assert flags == keywords, (sorted(flags - keywords), sorted(keywords - flags))
+
+
+def _resolved_defaults() -> dict[str, object]:
+    """A keyword whose default is None (the library picks) and the value the library picks, which the command
+    shows as its flag's default."""
+    from spong_mj.control.metrics import SuccessRule
+    from spong_mj.control.supervisor import Capture
+    from spong_mj.studies.validation import DEFAULT_STATES
+
+    rule = SuccessRule()
+    return {"--window": rule.window, "--tol": rule.tol, "--hold-tol": rule.hold_tol, "--capture": Capture().level,
+            "--states": DEFAULT_STATES, "--plant-set": []}
+
+
+# the command writes its result under runs/; from Python nothing is written unless out= is given
+WRITES_BY_DEFAULT = {"--out"}
+
+
+@pytest.mark.parametrize("command, function", [(basin, sm.basin_of_attraction), (robustness, sm.rank_robustness),
+                                               (validate, sm.validation_report)])
+def test_every_flag_defaults_to_its_keyword_s_default(command, function):
+    """Defaults defined once: a flag's default is its keyword's (the commands read them from the signature), or,
+    where the keyword's is None (the library picks), None or the value the library picks."""
+    from spong_mj.cli.parsing import defaults_of
+
+    keywords, resolved = defaults_of(function), _resolved_defaults()
+    checked = 0
+    for action in _parser(command.main)._actions:
+        flag = max(action.option_strings, key=len, default="")
+        if action.dest not in keywords or flag in WRITES_BY_DEFAULT:
+            continue
+        default = keywords[action.dest]
+        if default is None:
+            assert action.default is None or (flag in resolved and action.default == resolved[flag]), flag
+        else:
+            assert action.default == default, (flag, action.default, default)
+            checked += 1
+    assert checked >= 2  # seed and duration at least (validate)
 
 
 # simulate: its flags and sm.simulate's keywords.  The gains are the law's flags (--kp ..., --gain); the

@@ -24,7 +24,7 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import parse_axis
+from spong_mj.cli.parsing import defaults_of, parse_axis
 from spong_mj.core.errors import InputError
 from spong_mj.studies.basin import STATE_NAMES
 
@@ -60,46 +60,54 @@ def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.control.supervisor import Capture
     from spong_mj.core.files import check_writable
     from spong_mj.studies.basin import DEFAULT_BOX, DEFAULT_SLICES, check_sample_counts, ellipsoid_volume
-    from spong_mj.studies.basin_study import basin_of_attraction
+    from spong_mj.studies.basin_study import DEFAULT_LEVELS, RHO_SWEEP_GRID, basin_of_attraction
 
+    d = defaults_of(basin_of_attraction)  # the defaults, shown in the help and used as the flags' values
     parser = Parser(prog="python -m spong_mj.basin", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    parser.add_argument("--box", default=",".join(f"{k}={v:g}" for k, v in DEFAULT_BOX.items()),
-                        help="half-widths of the sampling box around upright (default %(default)s)")
+    parser.add_argument("--box", default=None, help="half-widths of the sampling box around upright (default "
+                        + ",".join(f"{k}={v:g}" for k, v in DEFAULT_BOX.items()) + ")")
     parser.add_argument("--slice", dest="slices", action="append", default=None, metavar="A,B",
                         help=f"a 2-D slice (repeatable; default {' '.join(DEFAULT_SLICES)})")
-    parser.add_argument("--grid", type=positive_int, default=31, help="points per slice axis (default 31)")
-    parser.add_argument("--samples", type=positive_int, default=2000,
-                        help="states uniform in the box, for the volume (default 2000)")
-    parser.add_argument("--level-samples", type=positive_int, default=2000,
-                        help="states in random directions at log-uniform x~'Sx~ levels, for rho* (default 2000)")
-    parser.add_argument("--levels", default="1:3000", metavar="LO:HI", help="range of those levels (default 1:3000)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--duration", type=positive_float, default=6.0, help="seconds per rollout (default 6)")
+    parser.add_argument("--grid", type=positive_int, default=d["grid"], help=f"points per slice axis (default {d['grid']})")
+    parser.add_argument("--samples", type=positive_int, default=d["samples"],
+                        help=f"states uniform in the box, for the volume (default {d['samples']})")
+    parser.add_argument("--level-samples", type=positive_int, default=d["level_samples"],
+                        help=f"states in random directions at log-uniform x~'Sx~ levels, for rho* (default {d['level_samples']})")
+    parser.add_argument("--levels", default=None, metavar="LO:HI",
+                        help=f"range of those levels (default {DEFAULT_LEVELS[0]:g}:{DEFAULT_LEVELS[1]:g})")
+    parser.add_argument("--seed", type=int, default=d["seed"], help=f"seed of the samples (default {d['seed']})")
+    parser.add_argument("--duration", type=positive_float, default=d["duration"],
+                        help=f"seconds per rollout (default {d['duration']:g})")
     add_success_rule_args(parser)
-    parser.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m]")
+    parser.add_argument("--torque-limit", type=positive_float, default=d["torque_limit"],
+                        help="|tau| limit [N m] (default none)")
     parser.add_argument("--capture", type=positive_float, default=Capture().level,
                         help="the supervisor's capture level to compare with (default %(default)s)")
-    parser.add_argument("--check", type=int, default=500, help="fresh states inside rho* to re-check (default 500)")
+    parser.add_argument("--check", type=int, default=d["check"],
+                        help=f"fresh states inside rho* to re-check (default {d['check']})")
     parser.add_argument("--rho-sweep", metavar="LEVELS",
                         help="also map Sigma1's capture rate over these capture levels (LO:HI:N or a list A,B,C)")
+    kp, kd = RHO_SWEEP_GRID
     parser.add_argument("--rho-sweep-grid", default=None, metavar="KP,KD",
-                        help="kp and kd axes of that map (default 8:48:11,2:14:13)")
+                        help=f"kp and kd axes of that map (default {kp[0]:g}:{kp[-1]:g}:{len(kp)},{kd[0]:g}:{kd[-1]:g}:{len(kd)})")
     parser.add_argument("--out", default="runs/basin.npz",
                         help="result file (default runs/basin.npz; `make basin` writes the committed sweeps/basin.npz);"
                              " PNGs beside it")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
-    parser.add_argument("--chunk", type=positive_int, default=4096, help="states per batch (default 4096)")
+    parser.add_argument("--chunk", type=positive_int, default=d["chunk"], help=f"states per batch (default {d['chunk']})")
     add_model_args(parser)
     add_batch_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
-    box = parse_box(args.box)
-    try:
-        level_range = tuple(float(v) for v in args.levels.split(":"))
-    except ValueError:
-        raise InputError(f"--levels {args.levels!r}: expected LO:HI") from None
-    if len(level_range) != 2 or not (0 < level_range[0] < level_range[1] < math.inf):
-        raise InputError(f"--levels {args.levels!r}: expected 0 < LO < HI")
+    box = parse_box(args.box) if args.box is not None else dict(DEFAULT_BOX)
+    level_range = DEFAULT_LEVELS
+    if args.levels is not None:
+        try:
+            level_range = tuple(float(v) for v in args.levels.split(":"))
+        except ValueError:
+            raise InputError(f"--levels {args.levels!r}: expected LO:HI") from None
+        if len(level_range) != 2 or not (0 < level_range[0] < level_range[1] < math.inf):
+            raise InputError(f"--levels {args.levels!r}: expected 0 < LO < HI")
     slices = [parse_slice(s) for s in (args.slices or DEFAULT_SLICES)]
     out = check_writable(args.out, (".npz",))
     if out.exists() and not args.force:
@@ -115,16 +123,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         rhos = parse_axis(args.rho_sweep, "rho-sweep")
         if min(rhos) <= 0:
             raise InputError("--rho-sweep levels must be > 0")
-        kp_text, comma, kd_text = (args.rho_sweep_grid or "8:48:11,2:14:13").partition(",")
-        if not comma:
-            raise InputError(f"--rho-sweep-grid {args.rho_sweep_grid!r}: expected KP,KD (two axes LO:HI:N)")
-        kp_axis, kd_axis = parse_axis(kp_text, "kp"), parse_axis(kd_text, "kd")
+        if args.rho_sweep_grid is not None:
+            kp_text, comma, kd_text = args.rho_sweep_grid.partition(",")
+            if not comma:
+                raise InputError(f"--rho-sweep-grid {args.rho_sweep_grid!r}: expected KP,KD (two axes LO:HI:N)")
+            grid = (parse_axis(kp_text, "kp"), parse_axis(kd_text, "kd"))
     model = load_model_from_args(args)
     result = basin_of_attraction(
         model=model, box=box, slice=slices, grid=args.grid, samples=args.samples, level_samples=args.level_samples,
         levels=level_range, seed=args.seed, duration=args.duration, window=args.window, tol=args.tol,
         hold_tol=args.hold_tol, torque_limit=args.torque_limit, capture=args.capture, check=args.check,
-        rho_sweep=rhos, rho_sweep_grid=None if rhos is None else (kp_axis, kd_axis), out=out, force=args.force,
+        rho_sweep=rhos, rho_sweep_grid=None if args.rho_sweep_grid is None else grid, out=out, force=args.force,
         engine=args.engine, dtype=args.dtype, chunk=args.chunk, log=lambda text: print(text, file=sys.stderr, flush=True))
     v, lo, hi = result.volume_estimate()
     k, n = int(result.captured.sum()), len(result.captured)

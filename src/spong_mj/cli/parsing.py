@@ -17,6 +17,13 @@ from spong_mj.core.errors import InputError
 from spong_mj.model.params import PARAM_DOCS, PLANT_AXES
 
 
+def defaults_of(function) -> dict[str, Any]:
+    """A capability's keyword defaults, from its signature (the one definition the command's flags show)."""
+    import inspect
+
+    return {n: p.default for n, p in inspect.signature(function).parameters.items() if p.default is not p.empty}
+
+
 def parse_names(text: str, flag: str, allowed, noun: str = "name") -> tuple[str, ...]:
     """'A,B,...' -> (A, B, ...): at least one name, each of `allowed`, none empty or given twice."""
     names = tuple(n.strip() for n in text.split(","))

@@ -10,7 +10,6 @@ Sigma2 and energy shaping, and the most robust cell of a robustness map
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Sequence
 
@@ -26,25 +25,29 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import parse_vary
+from spong_mj.cli.parsing import defaults_of, parse_vary
 from spong_mj.core.errors import InputError
 from spong_mj.core.text import table
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.control.metrics import SuccessRule
+    from spong_mj.control.supervisor import FEEDBACK
     from spong_mj.studies import robustness
 
+    d = defaults_of(robustness.rank_robustness)  # the defaults, shown in the help and used as the flags' values
     parser = Parser(prog="python -m spong_mj.robustness", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
     parser.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
                         help="plant parameter values (repeatable; the plants are their product; default"
                              " m2=±10:3, lc2=±10:3, I2=±20:3)")
     add_plant_set_arg(parser)
-    parser.add_argument("--obs-noise", type=nonnegative_float, default=0.0, help="std of state measurement noise")
-    parser.add_argument("--delay", type=nonnegative_float, default=0.0,
-                        help="measurement delay [s], a whole number of 1 ms steps (default 0)")
-    parser.add_argument("--torque-limit", type=positive_float, default=math.inf)
-    parser.add_argument("--feedback", choices=("continuous", "zoh"), default=None,
+    parser.add_argument("--obs-noise", type=nonnegative_float, default=d["obs_noise"],
+                        help=f"std of state measurement noise [rad, rad/s] (default {d['obs_noise']:g})")
+    parser.add_argument("--delay", type=nonnegative_float, default=d["delay"],
+                        help=f"measurement delay [s], a whole number of 1 ms steps (default {d['delay']:g})")
+    parser.add_argument("--torque-limit", type=positive_float, default=d["torque_limit"],
+                        help="|tau| limit [N m] (default none)")
+    parser.add_argument("--feedback", choices=FEEDBACK, default=d["feedback"],
                         help="default continuous, zoh with noise or delay")
     parser.add_argument("--map", help="add the most robust cell of this robustness map")
     parser.add_argument("--controller", metavar="LAW", default=None,

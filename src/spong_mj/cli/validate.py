@@ -21,18 +21,24 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import bounded_int, parse_assignment
+from spong_mj.cli.parsing import bounded_int, defaults_of, parse_assignment
 from spong_mj.model.params import PARAM_DOCS
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from spong_mj.studies.validation import DEFAULT_STATES, validation_report
+
+    d = defaults_of(validation_report)  # the defaults, shown in the help and used as the flags' values
     parser = Parser(prog="python -m spong_mj.validate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
                         help=f"override a parameter, repeatable; names: {', '.join(PARAM_DOCS)}")
-    parser.add_argument("--states", type=positive_int, default=1000, help="random states to compare (default 1000)")
-    parser.add_argument("--seed", type=bounded_int(0, 2**32 - 1), default=0, help="seed of the random states (default 0)")
-    parser.add_argument("--duration", type=positive_float, default=10.0, help="passive trajectory length [s] (default 10)")
+    parser.add_argument("--states", type=positive_int, default=DEFAULT_STATES,
+                        help=f"random states to compare (default {DEFAULT_STATES})")
+    parser.add_argument("--seed", type=bounded_int(0, 2**32 - 1), default=d["seed"],
+                        help=f"seed of the random states (default {d['seed']})")
+    parser.add_argument("--duration", type=positive_float, default=d["duration"],
+                        help=f"passive trajectory length [s] (default {d['duration']:g})")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     add_compile_cache_args(parser)
     args = parser.parse_args(argv)

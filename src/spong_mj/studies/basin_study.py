@@ -30,6 +30,7 @@ from spong_mj.studies.basin import (
 
 BASIN_ALIASES = {"slices": "slice", "level_range": "levels"}  # the names of earlier versions (compute_basin's)
 RHO_SWEEP_GRID = (tuple(np.linspace(8, 48, 11)), tuple(np.linspace(2, 14, 13)))  # the command's 8:48:11,2:14:13
+DEFAULT_LEVELS = (1.0, 3000.0)  # the x~'Sx~ levels of the level samples, (LO, HI)
 RHO_SWEEP_DURATION = 20.0  # [s] per rollout of the rho sweep's Sigma1 map, as the command runs it
 
 
@@ -206,7 +207,7 @@ def _slices(who: str, value) -> list[tuple[str, str]]:
 
 def _level_range(who: str, value) -> tuple[float, float]:
     if value is None:
-        return (1.0, 3000.0)
+        return DEFAULT_LEVELS
     try:
         lo, hi = (real_number(v) for v in value)
     except (TypeError, ValueError):

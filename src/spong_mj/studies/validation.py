@@ -25,6 +25,7 @@ from spong_mj.model.params import PAPER_TABLE1, PARAM_DOCS
 
 PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest
 BYTES_PER_STATE = 1000  # one random state: its MuJoCo terms (as Python objects and stacked), MJX's, the analytic
+DEFAULT_STATES = 1000  # random states compared (validate --states)
 BYTES_PER_SAMPLE = 200  # one sample of the passive trajectory: MuJoCo's and the reference's states, t, energy
 
 
@@ -224,7 +225,7 @@ def validation_report(*, model=None, states: int | None = None, seed: int = 0, d
         raise InputError(f"{who}: json is the command's choice of printing; the function returns the report"
                          " (report.as_dict() is the JSON, format_report(report) the text)")
     given = renamed(who, {"states": states}, old, VALIDATE_ALIASES, keyword_names(validation_report))
-    states = whole(who, "states", 1000 if given["states"] is None else given["states"], 1)
+    states = whole(who, "states", DEFAULT_STATES if given["states"] is None else given["states"], 1)
     seed = whole(who, "seed", seed, 0)
     duration = number(who, "duration", duration)
     check_sizes(states, duration)
