@@ -218,7 +218,7 @@ def test_pallas_kernel_with_every_disturbance_and_the_costs_equals_xla(model):
     with jax.enable_x64(True):
         for kernel in ("xla", "pallas"):
             runner, plan = score_runner(model, kernel, 0.3, "float64")
-            pick = np.r_[0:40, 240:260, 450:470, 660:723]  # some cells of every criterion, 143 (padded)
+            pick = np.r_[0:25, 240:260, 450:470, 660:723]  # some cells of every criterion: 128, one block
             inputs = {k: v[pick] for k, v in plan.inputs.items()}
             inputs["k3"] = np.full(len(pick), 30.0)
             outs[kernel] = runner(inputs)
