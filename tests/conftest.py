@@ -16,11 +16,6 @@ jax.devices()
 os.environ.setdefault("SPONG_MJ_COMPILE_CACHE", tempfile.mkdtemp(prefix="spong_mj_compile_tests_"))
 # the MuJoCo C loop's compiled libraries go to a folder of this run's, not the user's cache
 os.environ.setdefault("SPONG_MJ_NATIVE_CACHE", tempfile.mkdtemp(prefix="spong_mj_native_tests_"))
-# on from the start in every test process (a command run in a process turns it on for the rest of it): a
-# program that several tests compile alike is compiled once (tests of what is traced: `without_compile_cache`)
-from spong_mj.core.caches import use_compile_cache  # noqa: E402
-
-use_compile_cache()
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
