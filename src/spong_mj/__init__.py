@@ -17,7 +17,8 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - studies: `basin_of_attraction` (the LQR's basin), `rank_robustness`, `validation_report` (keywords: the
   long options of the basin, robustness and validate commands with `_` for `-`);
 - leaderboard scores: `score(controller, kp=..., profile="spong")` -> ScoreCard; `score_cards`,
-  `score_population` (a population's scores in one batch: `PopulationScores`); disturbances: `Disturbances`, `Pulses`
+  `score_population` (a population's scores in one batch: `PopulationScores`), `score_trajectory_csv` (a run
+  stored as the leaderboard publishes them -> `TrajectoryScore`); disturbances: `Disturbances`, `Pulses`
   (simulate(..., disturbances=...));
 - gain tuning: `tune(controller, objective="capture_rate", torque_limit=..., max_evaluations=...)`
   -> TuneResult (CMA-ES, a population per batch, IPOP restarts, resumable `out=` folder);
@@ -58,6 +59,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.studies.robustness", name) for name in ("rank_robustness", "RankedCandidate")},
     **{name: ("spong_mj.studies.scores.cards", name) for name in ("score", "score_cards", "ScoreCard")},
     **{name: ("spong_mj.studies.scores.scoring", name) for name in ("score_population", "PopulationScores")},
+    **{name: ("spong_mj.studies.scores.published", name) for name in ("score_trajectory_csv", "TrajectoryScore")},
     **{name: ("spong_mj.control.disturbances", name) for name in ("Disturbances", "Pulses")},
     **{name: ("spong_mj.studies.tuning.search", name) for name in ("tune", "random_search")},
     "TuneResult": ("spong_mj.studies.tuning.result", "TuneResult"),

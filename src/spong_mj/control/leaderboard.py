@@ -21,8 +21,8 @@ dynamic similarity: every quantity scaled by the mass M0 = m1 + m2, the length L
 and the time T0 = sqrt(L0 / g) of each plant, so a dynamically similar controller scores
 the same, except the controller's sampling: dt stays 2 ms (500 Hz; scaled, 4.9 ms, Sigma1's
 default balance gains lose the arm), the run lasts the scaled 10 s in whole steps; and
-Spong's start 0.1 rad from the hanging rest, where the leaderboard starts at rest, from which
-Spong's laws never move).
+Spong's start 0.1 rad from the hanging rest, where the leaderboard starts at rest, an equilibrium of
+Sigma2 and energy shaping; Sigma1 moves from it, docs/scores.md "Two profiles" gives the numbers).
 """
 
 from __future__ import annotations
