@@ -123,3 +123,15 @@ def test_the_jax_noise_generator_is_the_jax_engines_measurement_noise_only():
     with pytest.raises(InputError, match="not with --obs-noise"):
         gain_map("pfl1", kp=[24.0], kd=[6.0], duration=1.0, window=0.5, obs_noise=0.01, feedback="zoh", kernel="pallas",
                  engine="analytic")
+
+
+@pytest.mark.slow
+def test_a_delayed_map_in_the_fused_kernel_equals_the_xla_map():
+    """A map's delay is the Disturbances' delay, which the fused kernel runs too (it refused a map's --delay
+    before the sensing path was folded in): interpreted on the CPU, float64, every field of every cell agrees."""
+    kw = dict(kp=[24.0, 36.0, 48.0], kd=[6.0, 9.0], duration=3.0, window=0.5, delay=0.005, feedback="zoh",
+              engine="analytic", dtype="float64")
+    xla, fused = gain_map("pfl1", kernel="xla", **kw), gain_map("pfl1", kernel="pallas", **kw)
+    assert fused.attrs["kernel"] == "pallas"
+    for name in xla.data_vars:
+        np.testing.assert_allclose(fused[name].values, xla[name].values, rtol=1e-9, atol=1e-12, err_msg=name)
