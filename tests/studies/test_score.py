@@ -244,3 +244,40 @@ def test_score_refuses_to_overwrite_another_configuration_before_the_work(tmp_pa
     args = ["--controller", "energy", "--k3", "30.2", "--out", str(out)]
     assert run("spong_mj.score", main, args) == 2
     assert "holds a score card of another configuration" in capsys.readouterr().err and card.read_text() == "{}"
+
+
+def test_a_run_draws_the_same_whatever_criteria_are_scored_beside_it():
+    """A run's seed comes from its index in the plan of every criterion: a subset of the criteria, in any order,
+    gives each run the seed the whole card gives it (the runs of each criterion as CRITERION_RUNS counts them)."""
+    import spong_mj.control.leaderboard as lb
+
+    st = lb.settings("spong", sm.load_model().params.as_dict(), (-np.pi / 2 + 0.1, 0.0, 0.0, 0.0))
+    params = sm.load_model().params.as_dict()
+    whole = scoring.plan(st, params, seed=7)
+    assert whole.n_cells == 1 + sum(scoring.CRITERION_RUNS.values()) == 723
+    seeds = {c: whole.inputs["seed"][whole.criterion == i] for i, c in enumerate(whole.criteria)}
+    assert all(len(seeds[c]) == n for c, n in scoring.CRITERION_RUNS.items())
+    some = scoring.plan(st, params, criteria=("perturbations", "delay"), seed=7)
+    for i, c in enumerate(some.criteria):
+        np.testing.assert_array_equal(some.inputs["seed"][some.criterion == i], seeds[c])
+    assert some.inputs["seed"][0] == whole.inputs["seed"][0]  # the performance run
+
+
+@pytest.mark.slow
+def test_two_criteria_alone_reproduce_the_committed_card():
+    """The committed energy card (scores/spong_energy_default.json, float64, all criteria) is reproduced, in its
+    performance run and its delay and pulse criteria, by a population scored with those two criteria only
+    (before the seeds came from the whole card's indices, the pulse profiles were drawn anew)."""
+    import json
+    from pathlib import Path
+
+    card = json.loads((Path(__file__).parents[2] / "scores" / "spong_energy_default.json").read_text())
+    scores = scoring.score_population("energy", criteria=("perturbations", "delay"), dtype="float64")
+    # the costs to the last bits but for XLA's vectorization of a batch of another size
+    assert float(scores.performance[0]) == pytest.approx(card["performance"], rel=1e-12)
+    for k in leaderboard.COST_NAMES:
+        assert float(scores.costs[k][0]) == pytest.approx(card["costs"][k], rel=1e-12), k
+    for name in ("delay", "perturbations"):
+        assert np.asarray(scores.criteria[name]["level_success"][0]).tolist() == card["level_success"][name], name
+        assert float(scores.criteria[name]["fraction"][0]) == card["criteria"][name]
+    assert 0 < card["criteria"]["perturbations"] < 1  # the draws matter: some pulse profiles pass, some fail

@@ -37,6 +37,10 @@ PLANT_INPUTS = ("lc1", "I1", "m2", "lc2", "I2")
 DISTURB_INPUTS = ("b1", "b2", "cf1", "cf2", "Ir", "velocity_noise", "torque_noise", "torque_response", "delay",
                   "pulses")
 PERFORMANCE = -1  # the criterion index of the performance run
+# runs of each criterion: levels (x repetitions, x parameters for the model)
+CRITERION_RUNS = {"model": len(MODEL_PARAMETERS) * N_LEVELS, "velocity_noise": N_LEVELS * REPETITIONS,
+                  "torque_noise": N_LEVELS * REPETITIONS, "torque_response": N_LEVELS, "delay": N_LEVELS,
+                  "perturbations": PROFILES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,10 +133,16 @@ def plan(st: leaderboard.Settings, params: Mapping[str, float], criteria: Sequen
             levels[name] = np.arange(PROFILES, dtype=float)
             rows += [(ci, li, {"pulses": 1.0}) for li in range(PROFILES)]
     n = len(rows)
+    # each run's seed from its index in the plan of every criterion, so that a subset of the criteria (or
+    # another order) draws what the whole card draws for them
+    offset = dict(zip(CRITERIA, np.cumsum([1] + [CRITERION_RUNS[c] for c in CRITERIA])))
+    first = {ci: next(i for i, r in enumerate(rows) if r[0] == ci) for ci in range(len(criteria))}
+    full = np.array([0 if ci == PERFORMANCE else offset[criteria[ci]] + i - first[ci] for i, (ci, _, _) in enumerate(rows)],
+                    dtype=np.uint64)
     defaults = {**nominal, **{k: (0 if k == "delay" else 1.0 if k == "torque_response" else 0.0) for k in DISTURB_INPUTS}}
     inputs = {k: np.array([r[2].get(k, v) for r in rows], dtype=int if k == "delay" else float)
               for k, v in defaults.items()}
-    inputs["seed"] = ((seed * 1_000_003 + np.arange(n, dtype=np.uint64)) % 2**32).astype(np.uint32)
+    inputs["seed"] = ((seed * 1_000_003 + full) % 2**32).astype(np.uint32)
     pulses = Pulses(per_joint=3, gap=1.0 * ft, horizon=st.duration, width=(0.05 * ft, 0.1 * ft),
                     amplitude=(0.5 * torque, 5.0 * torque), joints=(1,))
     own = {"model": DisturbanceSpec(friction=True, motor=True), "velocity_noise": DisturbanceSpec(sensor_noise=True),
