@@ -132,13 +132,12 @@ def plan(st: leaderboard.Settings, params: Mapping[str, float], criteria: Sequen
         else:  # perturbations
             levels[name] = np.arange(PROFILES, dtype=float)
             rows += [(ci, li, {"pulses": 1.0}) for li in range(PROFILES)]
-    n = len(rows)
     # each run's seed from its index in the plan of every criterion, so that a subset of the criteria (or
     # another order) draws what the whole card draws for them
     offset = dict(zip(CRITERIA, np.cumsum([1] + [CRITERION_RUNS[c] for c in CRITERIA])))
     first = {ci: next(i for i, r in enumerate(rows) if r[0] == ci) for ci in range(len(criteria))}
-    full = np.array([0 if ci == PERFORMANCE else offset[criteria[ci]] + i - first[ci] for i, (ci, _, _) in enumerate(rows)],
-                    dtype=np.uint64)
+    full = np.array([0 if ci == PERFORMANCE else offset[criteria[ci]] + i - first[ci]
+                     for i, (ci, _, _) in enumerate(rows)], dtype=np.uint64)
     defaults = {**nominal, **{k: (0 if k == "delay" else 1.0 if k == "torque_response" else 0.0) for k in DISTURB_INPUTS}}
     inputs = {k: np.array([r[2].get(k, v) for r in rows], dtype=int if k == "delay" else float)
               for k, v in defaults.items()}
