@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -91,6 +92,15 @@ def test_a_setting_that_never_swings_up_scores_zero():
 def test_cards_agree_on_analytic_mjx_and_mujoco_c(model):
     criteria = ("torque_response", "delay", "perturbations")
     a = scoring.score_population("energy", criteria=criteria, dtype="float64")
+    # the committed energy card (scores/, float64, all criteria): these three criteria alone reproduce it (a run
+    # draws from its index in the card of every criterion), and the performance run to the last bits but for XLA's
+    # vectorization of a batch of another size
+    card = json.loads((Path(__file__).parents[2] / "scores" / "spong_energy_default.json").read_text())
+    for name in criteria:
+        assert np.asarray(a.criteria[name]["level_success"][0]).tolist() == card["level_success"][name], name
+    assert 0 < card["criteria"]["perturbations"] < 1  # the draws matter: some pulse profiles pass, some fail
+    for k in leaderboard.COST_NAMES:
+        assert float(a.costs[k][0]) == pytest.approx(card["costs"][k], rel=1e-12), k
     mjx = scoring.score_population("energy", criteria=("delay",), engine="mjx", dtype="float64")
     assert np.array_equal(a.criteria["delay"]["level_success"], mjx.criteria["delay"]["level_success"])
     assert np.allclose([a.costs[k] for k in leaderboard.COST_NAMES], [mjx.costs[k] for k in leaderboard.COST_NAMES],
@@ -261,23 +271,3 @@ def test_a_run_draws_the_same_whatever_criteria_are_scored_beside_it():
     for i, c in enumerate(some.criteria):
         np.testing.assert_array_equal(some.inputs["seed"][some.criterion == i], seeds[c])
     assert some.inputs["seed"][0] == whole.inputs["seed"][0]  # the performance run
-
-
-@pytest.mark.slow
-def test_two_criteria_alone_reproduce_the_committed_card():
-    """The committed energy card (scores/spong_energy_default.json, float64, all criteria) is reproduced, in its
-    performance run and its delay and pulse criteria, by a population scored with those two criteria only
-    (before the seeds came from the whole card's indices, the pulse profiles were drawn anew)."""
-    import json
-    from pathlib import Path
-
-    card = json.loads((Path(__file__).parents[2] / "scores" / "spong_energy_default.json").read_text())
-    scores = scoring.score_population("energy", criteria=("perturbations", "delay"), dtype="float64")
-    # the costs to the last bits but for XLA's vectorization of a batch of another size
-    assert float(scores.performance[0]) == pytest.approx(card["performance"], rel=1e-12)
-    for k in leaderboard.COST_NAMES:
-        assert float(scores.costs[k][0]) == pytest.approx(card["costs"][k], rel=1e-12), k
-    for name in ("delay", "perturbations"):
-        assert np.asarray(scores.criteria[name]["level_success"][0]).tolist() == card["level_success"][name], name
-        assert float(scores.criteria[name]["fraction"][0]) == card["criteria"][name]
-    assert 0 < card["criteria"]["perturbations"] < 1  # the draws matter: some pulse profiles pass, some fail
