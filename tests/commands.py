@@ -7,6 +7,7 @@ import importlib
 import io
 import os
 import subprocess
+import sys
 import warnings
 
 # the warnings a plain `python -m ...` prints (Python's default filters, outside __main__)
@@ -42,3 +43,11 @@ def run_command(name: str, *args, cwd=None) -> subprocess.CompletedProcess:
         os.environ.update(environ)
     shown = "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in caught)
     return subprocess.CompletedProcess([f"spong_mj.{name}", *argv], status, out.getvalue(), err.getvalue() + shown)
+
+
+def run_fresh_python(script: str, *args) -> subprocess.CompletedProcess:
+    """`python -c SCRIPT ARGS...` in a fresh process as `make map` runs (JAX's x64 mode off, the test run's other
+    settings kept), its output captured."""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    return subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True, env=env)
+

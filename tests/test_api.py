@@ -21,6 +21,7 @@ TESTS = Path(__file__).parent
 ROOT = TESTS.parent
 sys.path.insert(0, str(TESTS))
 import userlaws  # noqa: E402
+from commands import run_fresh_python  # noqa: E402
 
 USER_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
 
@@ -187,9 +188,7 @@ for name in ("captured", "status", "t_capture", "peak_torque"):
     np.testing.assert_array_equal(ds[name].values, ref[name].values[::4, ::4])
 print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
 """
-    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
-    proc = subprocess.run([sys.executable, "-c", script, str(ROOT / "sweeps" / "reference" / "default_pfl1.npz")],
-                          capture_output=True, text=True, env=env)
+    proc = run_fresh_python(script, ROOT / "sweeps" / "reference" / "default_pfl1.npz")
     assert proc.returncode == 0, proc.stderr
     assert "cells 48 captured" in proc.stdout
 

@@ -3,13 +3,11 @@ command take seconds (a whole number of steps); maps written when sweep's delay 
 observation noise and delay are `Disturbances` (one delay system in the rollout); a map written through the
 rollout's former sensing path reproduces bit for bit."""
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from commands import run_fresh_python
 
 from spong_mj.core.errors import InputError
 from spong_mj.maps.config import config_from_meta, sweep_config
@@ -85,9 +83,7 @@ for name in ref.data_vars:
     np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=name)
 print("cells", ds["captured"].size, "captured", int(ds["captured"].sum()))
 """
-    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
-    proc = subprocess.run([sys.executable, "-c", script, str(ROOT / "sweeps" / "reference" / "noisy_delayed_pfl1.npz")],
-                          capture_output=True, text=True, env=env)
+    proc = run_fresh_python(script, ROOT / "sweeps" / "reference" / "noisy_delayed_pfl1.npz")
     assert proc.returncode == 0, proc.stderr
     assert "cells 24 captured 7" in proc.stdout
 

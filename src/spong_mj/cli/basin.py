@@ -99,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_batch_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
-    box = parse_box(args.box) if args.box is not None else dict(DEFAULT_BOX)
+    box = parse_box(args.box) if args.box is not None else None  # None: the library's DEFAULT_BOX
     level_range = DEFAULT_LEVELS
     if args.levels is not None:
         try:
