@@ -409,7 +409,7 @@ def test_basin_of_attraction_runs_and_writes_the_commands_files(tmp_path, monkey
     (dict(box={"x": 1.0}), "box 'x' is not a state; allowed: q1, q2, dq1, dq2"),
     (dict(levels=(5.0, 1.0)), r"levels must be \(LO, HI\) with 0 < LO < HI < inf, got \(5.0, 1.0\)"),
     (dict(samples=0), "samples must be a whole number >= 1, got 0"),
-    (dict(engine="mujoco"), "engine 'mujoco' unknown; allowed: mjx, analytic"),
+    (dict(engine="mujoco"), "engine 'mujoco': allowed mjx, analytic"),
     (dict(rho_sweep_grid=([1.0], [2.0])), "rho_sweep_grid is the grid of rho_sweep: give rho_sweep too"),
     (dict(sample=3), "unknown keyword 'sample'; allowed: model, box, slice, grid, samples"),
 ])
@@ -464,7 +464,7 @@ def test_rank_robustness_runs_and_writes_the_commands_report(tmp_path):
 
 @pytest.mark.parametrize("kw, message", [
     (dict(vary=[("m2", 10.0)]), r"vary: expected \(NAME, PCT, N\) triples"),
-    (dict(feedback="pwm"), "feedback 'pwm' unknown; allowed: continuous, zoh"),
+    (dict(feedback="pwm"), "feedback 'pwm': allowed continuous, zoh"),
     (dict(gain={"kp": 3.0}), "gain gives the gains of controller's candidate: give controller too"),
     (dict(controller="pfl1", gain={"zz": 3.0}), "zz is not a gain of pfl1"),
     (dict(delay=-1), "delay must be a finite number >= 0, got -1"),

@@ -71,7 +71,8 @@ def test_every_toml_key_is_a_keyword(tmp_path):
 @pytest.mark.parametrize("keywords, api, cli", [
     ({"window": 30.0}, "window 30 s is longer than the run (duration 20 s)",
      "--window 30 s is longer than the run (--duration 20 s)"),
-    ({"torque_limit": -1.0}, "torque_limit must be > 0, got -1.0", "--torque-limit must be > 0, got -1.0"),
+    ({"torque_limit": -1.0}, "torque_limit must be > 0 (inf for none), got -1.0",
+     "--torque-limit must be > 0 (inf for none), got -1.0"),
     ({"delay": -2.0}, "delay must be a finite number >= 0, got -2.0", "--delay must be a finite number >= 0, got -2.0"),
     ({"engine": "gpu"}, "engine 'gpu': allowed mjx, analytic", "--engine 'gpu': allowed mjx, analytic"),
     ({"noise_samples": 3}, "noise_samples > 1 needs obs_noise > 0", "--noise-samples > 1 needs --obs-noise > 0"),

@@ -247,7 +247,7 @@ REFUSED = {
     "render-fps-with-png": ("render", [*RENDER, "--fps", "1e9"], ["--fps", "PNG"]),
     "figures-out-an-image": ("figures", ["--only", "fig2", "--out", "x.png"], ["x.png", "folder"]),
     "basin-one-slice-twice": ("basin", [*BASIN, "--slice", "q1,q2"], ["q1,q2 is given twice"]),
-    "basin-grid-1": ("basin", [*BASIN, "--grid", "1"], ["--grid must be a whole number >= 2"]),
+    "basin-grid-1": ("basin", [*BASIN, "--grid", "1"], ["--grid: '1' must be a whole number >= 2"]),
     "basin-window-0": ("basin", [*BASIN, "--window", "0"], ["--window 0 s must be > 0"]),
     "basin-window-past-the-run": ("basin", [*BASIN, "--window", "2"], ["--window 2 s", "(--duration 0.5 s)"]),
     "basin-rho-sweep-empty": ("basin", [*BASIN, "--rho-sweep", ""], ["--rho-sweep"]),

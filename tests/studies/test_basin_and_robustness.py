@@ -137,7 +137,7 @@ def test_basin_cli(tmp_path, capsys):
     [(["--box", "q1=0.3"], "give all of q1, q2, dq1, dq2"), (["--box", "q1=-1,q2=1,dq1=1,dq2=1"], "half-width > 0"),
      (["--slice", "q1,q1"], "two different names"), (["--slice", "x,q2"], "two different names"),
      (["--levels", "5:1"], "expected 0 < LO < HI"), (["--rho-sweep", "0:10:3"], "levels must be > 0"),
-     (["--grid", "0"], "must be a whole number > 0")],
+     (["--grid", "0"], "--grid: '0' must be a whole number >= 2")],
 )
 def test_basin_bad_options(args, message, command):
     proc = command("basin", *args)

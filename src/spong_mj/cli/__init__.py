@@ -150,11 +150,12 @@ DEFAULT_X0 = "-pi/2+0.1,0,0,0"  # paper coordinates: 0.1 rad from the hanging re
 
 
 def add_model_args(parser: argparse.ArgumentParser) -> None:
-    from spong_mj.model.params import PARAM_DOCS
+    """--model and --set, as the studies declare them (spong_mj.studies._keywords)."""
+    from spong_mj.cli.options import add_option
+    from spong_mj.studies._keywords import MODEL, SET
 
-    parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
-                        help=f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})")
+    add_option(parser, "model", MODEL, None, defaults=True)
+    add_option(parser, "set", SET, (), defaults=True)
 
 
 def load_model_from_args(args, plant_set: dict[str, float] | None = None):
@@ -166,15 +167,17 @@ def load_model_from_args(args, plant_set: dict[str, float] | None = None):
 
 
 def add_plant_set_arg(parser) -> None:
-    parser.add_argument("--plant-set", action="append", default=[], metavar="NAME=VALUE",
-                        help="a plant parameter different from the controller's model (repeatable; the controller"
-                             " keeps the nominal model)")
+    """--plant-set, as the studies declare it (spong_mj.studies._keywords)."""
+    from spong_mj.cli.options import add_option
+    from spong_mj.studies._keywords import PLANT_SET
+
+    add_option(parser, "plant_set", PLANT_SET, (), defaults=True)
 
 
 def plant_set_from_args(args) -> dict[str, float]:
     from spong_mj.cli.parsing import parse_assignment
 
-    return dict(parse_assignment(s, "--plant-set") for s in args.plant_set)
+    return dict(parse_assignment(s, "--plant-set") for s in args.plant_set or ())
 
 
 def _disturbance_flags() -> tuple:
@@ -357,17 +360,11 @@ def announce_run(model, config, x0, duration: float, dt: float, engine: str = "m
 
 
 def add_success_rule_args(parser: argparse.ArgumentParser) -> None:
-    """--window, --tol, --hold-tol: the success rule (`spong_mj.SuccessRule`, its defaults)."""
+    """--window, --tol, --hold-tol: the success rule (`spong_mj.SuccessRule`: its declarations and defaults)."""
+    from spong_mj.cli.options import add_declared
     from spong_mj.control.metrics import SuccessRule
 
-    rule = SuccessRule()
-    g = parser.add_argument_group("success rule (spong_mj.SuccessRule)")
-    g.add_argument("--window", type=nonnegative_float, default=rule.window,
-                   help=f"captured: balanced over the last WINDOW s (default {rule.window:g})")
-    g.add_argument("--tol", type=positive_float, default=rule.tol,
-                   help=f"captured: angle error within TOL rad over the window (default {rule.tol:g})")
-    g.add_argument("--hold-tol", type=positive_float, default=rule.hold_tol,
-                   help="captured: the error never above HOLD_TOL rad after the last capture (default pi/2)")
+    add_declared(parser.add_argument_group("success rule (spong_mj.SuccessRule)"), SuccessRule, defaults=True)
 
 
 def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
@@ -381,10 +378,14 @@ def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
 
 # --- JAX's persistent compilation cache --------------------------------------------------------
 
-def add_batch_args(parser: argparse.ArgumentParser) -> None:
-    """--engine and --dtype of the batched studies (basin, robustness) and the compile-cache switch."""
-    parser.add_argument("--engine", choices=("mjx", "analytic"), default="mjx", help="default mjx")
-    parser.add_argument("--dtype", choices=("float32", "float64"), default="float32", help="default float32")
+def add_batch_args(parser: argparse.ArgumentParser, engine: str = "mjx") -> None:
+    """--engine (default `engine`) and --dtype of the batched studies (basin, robustness, score; as
+    spong_mj.studies._keywords declares them) and the compile-cache switch."""
+    from spong_mj.cli.options import add_option
+    from spong_mj.studies._keywords import DTYPE, ENGINE
+
+    add_option(parser, "engine", ENGINE, engine, defaults=True)
+    add_option(parser, "dtype", DTYPE, "float32", defaults=True)
     add_compile_cache_args(parser)
 
 

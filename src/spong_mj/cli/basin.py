@@ -19,12 +19,11 @@ from spong_mj.cli import (
     add_model_args,
     add_success_rule_args,
     load_model_from_args,
-    positive_float,
-    positive_int,
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import defaults_of, parse_axis
+from spong_mj.cli.options import add_declared
+from spong_mj.cli.parsing import parse_axis
 from spong_mj.core.errors import InputError
 from spong_mj.studies.basin import STATE_NAMES
 
@@ -57,44 +56,18 @@ def parse_slice(text: str) -> tuple[str, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.control.supervisor import Capture
     from spong_mj.core.files import check_writable
-    from spong_mj.studies.basin import DEFAULT_BOX, DEFAULT_SLICES, check_sample_counts, ellipsoid_volume
-    from spong_mj.studies.basin_study import DEFAULT_LEVELS, RHO_SWEEP_GRID, basin_of_attraction
+    from spong_mj.studies.basin import DEFAULT_SLICES, check_sample_counts, ellipsoid_volume
+    from spong_mj.studies.basin_study import DEFAULT_LEVELS, basin_of_attraction
 
-    d = defaults_of(basin_of_attraction)  # the defaults, shown in the help and used as the flags' values
     parser = Parser(prog="python -m spong_mj.basin", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    parser.add_argument("--box", default=None, help="half-widths of the sampling box around upright (default "
-                        + ",".join(f"{k}={v:g}" for k, v in DEFAULT_BOX.items()) + ")")
-    parser.add_argument("--slice", dest="slices", action="append", default=None, metavar="A,B",
-                        help=f"a 2-D slice (repeatable; default {' '.join(DEFAULT_SLICES)})")
-    parser.add_argument("--grid", type=positive_int, default=d["grid"], help=f"points per slice axis (default {d['grid']})")
-    parser.add_argument("--samples", type=positive_int, default=d["samples"],
-                        help=f"states uniform in the box, for the volume (default {d['samples']})")
-    parser.add_argument("--level-samples", type=positive_int, default=d["level_samples"],
-                        help=f"states in random directions at log-uniform x~'Sx~ levels, for rho* (default {d['level_samples']})")
-    parser.add_argument("--levels", default=None, metavar="LO:HI",
-                        help=f"range of those levels (default {DEFAULT_LEVELS[0]:g}:{DEFAULT_LEVELS[1]:g})")
-    parser.add_argument("--seed", type=int, default=d["seed"], help=f"seed of the samples (default {d['seed']})")
-    parser.add_argument("--duration", type=positive_float, default=d["duration"],
-                        help=f"seconds per rollout (default {d['duration']:g})")
+    # the flags as basin_of_attraction declares its keywords (help, type, range, default); the success rule's as
+    # SuccessRule declares them
+    add_declared(parser, basin_of_attraction, defaults=True, skip=("model", "set", "engine", "dtype", "out"))
     add_success_rule_args(parser)
-    parser.add_argument("--torque-limit", type=positive_float, default=d["torque_limit"],
-                        help="|tau| limit [N m] (default none)")
-    parser.add_argument("--capture", type=positive_float, default=Capture().level,
-                        help="the supervisor's capture level to compare with (default %(default)s)")
-    parser.add_argument("--check", type=int, default=d["check"],
-                        help=f"fresh states inside rho* to re-check (default {d['check']})")
-    parser.add_argument("--rho-sweep", metavar="LEVELS",
-                        help="also map Sigma1's capture rate over these capture levels (LO:HI:N or a list A,B,C)")
-    kp, kd = RHO_SWEEP_GRID
-    parser.add_argument("--rho-sweep-grid", default=None, metavar="KP,KD",
-                        help=f"kp and kd axes of that map (default {kp[0]:g}:{kp[-1]:g}:{len(kp)},{kd[0]:g}:{kd[-1]:g}:{len(kd)})")
     parser.add_argument("--out", default="runs/basin.npz",
                         help="result file (default runs/basin.npz; `make basin` writes the committed sweeps/basin.npz);"
                              " PNGs beside it")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
-    parser.add_argument("--chunk", type=positive_int, default=d["chunk"], help=f"states per batch (default {d['chunk']})")
     add_model_args(parser)
     add_batch_args(parser)
     args = parser.parse_args(argv)
@@ -108,12 +81,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise InputError(f"--levels {args.levels!r}: expected LO:HI") from None
         if len(level_range) != 2 or not (0 < level_range[0] < level_range[1] < math.inf):
             raise InputError(f"--levels {args.levels!r}: expected 0 < LO < HI")
-    slices = [parse_slice(s) for s in (args.slices or DEFAULT_SLICES)]
+    slices = [parse_slice(s) for s in (args.slice or DEFAULT_SLICES)]
     out = check_writable(args.out, (".npz",))
     if out.exists() and not args.force:
         raise InputError(f"--out {out} exists: choose another --out, or give --force to overwrite it")
-    if args.check < 0:
-        raise InputError(f"--check must be >= 0, got {args.check}")
     check_sample_counts(grid=args.grid, n_slices=len(slices), samples=args.samples, level_samples=args.level_samples,
                         check=args.check)
     rhos = None
@@ -142,8 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"largest sublevel set with no failed sample among {len(result.levels)} at levels"
           f" {level_range[0]:g}..{level_range[1]:g}: rho* = {result.rho_star:.4g}"
           f" (ellipsoid volume {ellipsoid_volume(result.S, result.rho_star):.4g});"
-          f" the supervisor captures at x~'Sx~ < {args.capture:g}"
-          f" ({'inside' if args.capture <= result.rho_star else 'OUTSIDE'} rho*)")
+          f" the supervisor captures at x~'Sx~ < {result.capture_level:g}"
+          f" ({'inside' if result.capture_level <= result.rho_star else 'OUTSIDE'} rho*)")
     if result.check is not None:
         print(f"check: {100 * result.check['captured_fraction']:.1f} % of {args.check} fresh states inside rho* are"
               " captured")

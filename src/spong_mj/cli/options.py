@@ -8,6 +8,7 @@ import math
 from typing import Any
 
 from spong_mj.cli.parsing import (
+    bounded_int,
     check_model_file,
     model_file,
     nonnegative_float,
@@ -18,38 +19,59 @@ from spong_mj.cli.parsing import (
     parse_vary,
     positive_float,
     positive_int,
+    whole_at_least,
 )
 from spong_mj.core.errors import InputError
-from spong_mj.core.options import Option, declared, flag
+from spong_mj.core.options import Option, declared, describe_default, flag
 
 
 def number_type(spec: Option):
     """The argparse type of a number option: its range's check where a standard one fits (None: text)."""
     if spec.kind == "whole":
-        return positive_int if spec.strict and spec.minimum == 0 else int
+        low = None if spec.minimum is None else int(spec.minimum) + int(spec.strict)
+        if low is not None and spec.maximum is not None:
+            return bounded_int(low, int(spec.maximum))
+        return int if low is None else positive_int if low == 1 else whole_at_least(low)
     if spec.minimum == 0:
         return positive_float if spec.strict else nonnegative_float
     return None
 
 
-def add_declared(parser, cls, *, skip: tuple[str, ...] = (), group: str | None = None) -> None:
-    """One flag per option `cls` declares for the command line (except `skip`; with `group`, only that
-    group's), in its order; each defaults to None (not given), so that a TOML file or a preset can fill it."""
-    for name, spec, _ in declared(cls):
-        if not spec.cli or name in skip or (group is not None and spec.group != group):
-            continue
-        kwargs: dict[str, Any] = {"default": None, "help": spec.help}
-        if spec.metavar:
-            kwargs["metavar"] = spec.metavar
-        if spec.kind == "choice":
-            kwargs["choices"] = spec.choices
-        elif spec.kind in ("assignments", "variations"):
-            kwargs["action"] = "append"
-        elif spec.kind == "file":
-            kwargs["type"] = model_file
-        elif spec.kind in ("number", "whole") and number_type(spec) is not None:
-            kwargs["type"] = number_type(spec)
-        parser.add_argument(flag(name), **kwargs)
+def add_declared(parser, source, *, skip: tuple[str, ...] = (), group: str | None = None,
+                 only: tuple[str, ...] | None = None, defaults: bool = False) -> None:
+    """One flag per option `source` (a dataclass or a function, see core.options.declared) declares for the
+    command line (except `skip`; with `group`, only that group's; with `only`, only those), in its order
+    (`add_option`)."""
+    for name, spec, default in declared(source):
+        if spec.cli and name not in skip and (group is None or spec.group == group) and (only is None or name in only):
+            add_option(parser, name, spec, default, defaults=defaults)
+
+
+def add_option(parser, name: str, spec: Option, default: Any = None, *, defaults: bool = False) -> None:
+    """The flag of one declared option: its help, choices, number type or repetition.  It defaults to None
+    (not given), so that a TOML file or a preset can fill it; with `defaults`, to `default`, which its help
+    then shows after the unit (a repeated flag: a list of `default`'s items)."""
+    text = describe_default(spec, default) if defaults and spec.kind != "switch" else ""
+    unit = f" [{spec.unit}]" if defaults and spec.unit else ""
+    kwargs: dict[str, Any] = {"default": default if defaults else None,
+                              "help": spec.help + unit + (f" (default {text})" if text else "")}
+    if spec.metavar:
+        kwargs["metavar"] = spec.metavar
+    if spec.dest:
+        kwargs["dest"] = spec.dest
+    if spec.kind == "switch":
+        kwargs["action"] = "store_true"
+    elif spec.kind == "choice":
+        kwargs["choices"] = spec.choices
+    elif spec.kind in ("assignments", "variations") or spec.repeat:
+        kwargs["action"] = "append"
+        if defaults and default is not None:
+            kwargs["default"] = list(default)
+    elif spec.kind == "file":
+        kwargs["type"] = model_file
+    elif spec.kind in ("number", "whole") and number_type(spec) is not None:
+        kwargs["type"] = number_type(spec)
+    parser.add_argument(flag(name), **kwargs)
 
 
 def parse_declared(name: str, spec: Option, value: Any, source: str) -> Any:

@@ -211,6 +211,18 @@ def bounded_int(low: int, high: int):
     return parse
 
 
+def whole_at_least(low: int):
+    """An argparse type: a whole number >= low."""
+    def parse(text: str) -> int:
+        value = _whole(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{text!r} must be a whole number >= {low}")
+        return value
+
+    parse.__name__ = f"whole number >= {low}"
+    return parse
+
+
 def _whole(text: str) -> int:
     """A whole number, also written with an exponent (1e6)."""
     try:

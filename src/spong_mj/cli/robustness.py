@@ -17,49 +17,27 @@ from spong_mj.cli import (
     Parser,
     add_batch_args,
     add_model_args,
-    add_plant_set_arg,
     law_settings,
-    nonnegative_float,
     plant_set_from_args,
-    positive_float,
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import defaults_of, parse_vary
+from spong_mj.cli.options import add_declared
+from spong_mj.cli.parsing import parse_vary
 from spong_mj.core.errors import InputError
 from spong_mj.core.text import table
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.control.metrics import SuccessRule
-    from spong_mj.control.supervisor import FEEDBACK
     from spong_mj.studies import robustness
 
-    d = defaults_of(robustness.rank_robustness)  # the defaults, shown in the help and used as the flags' values
     parser = Parser(prog="python -m spong_mj.robustness", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    parser.add_argument("--vary", action="append", default=None, metavar="NAME=±PCT:N",
-                        help="plant parameter values (repeatable; the plants are their product; default"
-                             " m2=±10:3, lc2=±10:3, I2=±20:3)")
-    add_plant_set_arg(parser)
-    parser.add_argument("--obs-noise", type=nonnegative_float, default=d["obs_noise"],
-                        help=f"std of state measurement noise [rad, rad/s] (default {d['obs_noise']:g})")
-    parser.add_argument("--delay", type=nonnegative_float, default=d["delay"],
-                        help=f"measurement delay [s], a whole number of 1 ms steps (default {d['delay']:g})")
-    parser.add_argument("--torque-limit", type=positive_float, default=d["torque_limit"],
-                        help="|tau| limit [N m] (default none)")
-    parser.add_argument("--feedback", choices=FEEDBACK, default=d["feedback"],
-                        help="default continuous, zoh with noise or delay")
-    parser.add_argument("--map", help="add the most robust cell of this robustness map")
-    parser.add_argument("--controller", metavar="LAW", default=None,
-                        help="add a candidate: a law (built-in name or MODULE:NAME, a law of your own) with --gain values")
-    parser.add_argument("--gain", action="append", default=None, metavar="NAME=VALUE",
-                        help="a gain of --controller's law (repeatable; default: the law's documented values)")
-    parser.add_argument("--duration", type=positive_float, default=None,
-                        help=f"seconds per rollout of --controller's candidate (default {robustness.CONTROLLER_DURATION:g})")
+    # the flags as rank_robustness declares its keywords (help, type, range, default)
+    add_declared(parser, robustness.rank_robustness, defaults=True, skip=("model", "set", "engine", "dtype", "out"))
     parser.add_argument("--out", default="runs/robustness.json",
                         help="JSON report (default runs/robustness.json; `make robustness` writes the committed"
                              " sweeps/robustness.json)")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
     add_model_args(parser)
     add_batch_args(parser)
     args = parser.parse_args(argv)

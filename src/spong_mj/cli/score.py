@@ -25,13 +25,13 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
-from spong_mj.cli.parsing import parse_names
+from spong_mj.cli.parsing import defaults_of, parse_names
 from spong_mj.core.errors import InputError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.control import leaderboard
-    from spong_mj.studies.scores.scoring import CRITERIA
+    from spong_mj.studies.scores.scoring import CRITERIA, Scorer
 
     parser = Parser(prog="python -m spong_mj.score", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
     parser.add_argument("--profile", choices=leaderboard.PROFILES, default="spong",
@@ -54,8 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="overwrite cards in --out that hold another configuration")
     parser.add_argument("--json", action="store_true", help="print the cards as JSON instead of the table")
     add_model_args(parser)
-    add_batch_args(parser)
-    parser.set_defaults(engine="analytic")
+    add_batch_args(parser, engine=defaults_of(Scorer)["engine"])  # the analytic engine: the leaderboard's arithmetic
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
     from spong_mj.studies.scores.cards import (

@@ -22,6 +22,7 @@ from spong_mj.control.supervisor import BALANCE
 from spong_mj.core.checks import real_number, real_or_same
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
+from spong_mj.core.options import option
 from spong_mj.model.coords import upright_error
 
 COMPLETED, DIVERGED, NONFINITE_TORQUE = 0, 1, 2  # status codes
@@ -38,10 +39,13 @@ class SuccessRule:
     becomes non-finite, is stopped there and marked diverged.
     """
 
-    window: float = 2.0
-    tol: float = 0.05
-    hold_tol: float = math.pi / 2
-    max_rate: float = 1000.0
+    window: float = option(2.0, minimum=0, unit="s", help="captured: balanced over the last WINDOW")
+    tol: float = option(0.05, minimum=0, strict=True, unit="rad",
+                        help="captured: angle error within TOL over the window")
+    hold_tol: float = option(math.pi / 2, minimum=0, strict=True, unit="rad", default_text="pi/2",
+                             help="captured: the error never above HOLD_TOL after the last capture")
+    max_rate: float = option(1000.0, minimum=0, strict=True, unit="rad/s", cli=False,
+                             help="a rollout whose |dq1| or |dq2| exceeds it is stopped and marked diverged")
 
     def __post_init__(self) -> None:
         for name in ("window", "tol", "hold_tol", "max_rate"):

@@ -16,6 +16,8 @@ from spong_mj.control.supervisor import Capture
 from spong_mj.core.checks import real_number
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option, check_keywords, declare
+from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE, MODEL, SET, TORQUE_LIMIT
 from spong_mj.studies.basin import (
     DEFAULT_BOX,
     DEFAULT_SLICES,
@@ -35,6 +37,32 @@ RHO_SWEEP_DURATION = 20.0  # [s] per rollout of the rho sweep's Sigma1 map, as t
 
 
 @keyword_only("model")
+@declare(
+    model=MODEL, set=SET,
+    box=Option("half-widths of the sampling box around upright, q1=A,q2=B,dq1=C,dq2=D", kind="text",
+               default_text=",".join(f"{k}={v:g}" for k, v in DEFAULT_BOX.items())),
+    slice=Option("a 2-D slice, two state names (repeatable)", kind="text", repeat=True, metavar="A,B",
+                 default_text=" ".join(DEFAULT_SLICES)),
+    grid=Option("points per slice axis", kind="whole", minimum=2),
+    samples=Option("states uniform in the box, for the volume", kind="whole", minimum=1),
+    level_samples=Option("states in random directions at log-uniform x~'Sx~ levels, for rho*", kind="whole", minimum=1),
+    levels=Option("range of those levels", kind="text", metavar="LO:HI",
+                  default_text=f"{DEFAULT_LEVELS[0]:g}:{DEFAULT_LEVELS[1]:g}"),
+    seed=Option("seed of the samples", kind="whole", minimum=0),
+    duration=Option("per rollout", unit="s", minimum=0, strict=True),
+    torque_limit=TORQUE_LIMIT,
+    capture=Option("the supervisor's capture level to compare with", minimum=0, strict=True,
+                   default_text=f"{Capture().level:g}"),
+    check=Option("fresh states inside rho* to re-check", kind="whole", minimum=0),
+    rho_sweep=Option("also map Sigma1's capture rate over these capture levels (LO:HI:N or a list A,B,C)", kind="text",
+                     metavar="LEVELS"),
+    rho_sweep_grid=Option("kp and kd axes of that map", kind="text", metavar="KP,KD",
+                          default_text=",".join(f"{a[0]:g}:{a[-1]:g}:{len(a)}" for a in RHO_SWEEP_GRID)),
+    out=Option("result file (.npz), PNGs beside it", kind="text"),
+    force=FORCE,
+    engine=ENGINE, dtype=DTYPE,
+    chunk=Option("states per batch", kind="whole", minimum=1),
+)
 def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, slice=None, grid: int = 31,
                         samples: int = 2000, level_samples: int = 2000, levels: tuple[float, float] | None = None,
                         seed: int = 0, duration: float = 6.0, window: float | None = None, tol: float | None = None,
@@ -70,7 +98,7 @@ def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, s
     import jax
 
     from spong_mj.core.files import check_writable
-    from spong_mj.studies._keywords import choice, keyword_names, number, renamed, study_model, whole
+    from spong_mj.studies._keywords import keyword_names, renamed, study_model
 
     who = "basin_of_attraction"
     rule = old.pop("rule", None)
@@ -88,15 +116,13 @@ def basin_of_attraction(*, model=None, box: Mapping[str, float] | None = None, s
     box = _box(who, box)
     slices = _slices(who, given["slice"])
     level_range = _level_range(who, given["levels"])
-    grid = whole(who, "grid", grid, 2)  # a slice axis of one point is no slice
-    samples, level_samples = (whole(who, n, v, 1) for n, v in (("samples", samples), ("level_samples", level_samples)))
-    check, chunk = whole(who, "check", check, 0), whole(who, "chunk", chunk, 1)
-    seed = whole(who, "seed", seed, 0)
-    duration = number(who, "duration", duration)
-    torque_limit = number(who, "torque_limit", torque_limit, finite=False)
-    capture_level = number(who, "capture", Capture().level if capture is None else capture)
-    choice(who, "engine", engine, ("mjx", "analytic"))
-    choice(who, "dtype", dtype, ("float32", "float64"))
+    checked = check_keywords(  # grid >= 2: a slice axis of one point is no slice
+        basin_of_attraction, who, grid=grid, samples=samples, level_samples=level_samples, check=check, chunk=chunk,
+        seed=seed, duration=duration, torque_limit=torque_limit, engine=engine, dtype=dtype,
+        capture=Capture().level if capture is None else capture)
+    grid, samples, level_samples, check, chunk, seed = (
+        checked[k] for k in ("grid", "samples", "level_samples", "check", "chunk", "seed"))
+    duration, torque_limit, capture_level = (float(checked[k]) for k in ("duration", "torque_limit", "capture"))
     if rho_sweep is not None:
         from spong_mj.maps.config import axis_values
 

@@ -21,9 +21,11 @@ from spong_mj.control.supervisor import FEEDBACK, ControllerConfig
 from spong_mj.core.checks import real_or_same
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.records import Record
 from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values, check_sampled
 from spong_mj.engines.simulation import check_law_for
+from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE, MODEL, PLANT_SET, SET, TORQUE_LIMIT
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
 DT = 1e-3  # the rankings' RK4 step [s]
@@ -152,6 +154,27 @@ def _plants(who: str, plants: Mapping) -> dict[str, np.ndarray]:
 
 
 @keyword_only("model", "plants")
+@declare(
+    model=MODEL, set=SET,
+    vary=Option("plant parameter values (repeatable; the plants are their product)", kind="variations",
+                metavar="NAME=±PCT:N", default_text=", ".join(f"{n}=±{p:g}:{k}" for n, p, k in DEFAULT_VARY)),
+    plant_set=PLANT_SET,
+    obs_noise=Option("std of state measurement noise", unit="rad, rad/s", minimum=0),
+    delay=Option("measurement delay, a whole number of 1 ms steps", unit="s", minimum=0),
+    torque_limit=TORQUE_LIMIT,
+    feedback=Option("continuous or zoh", kind="choice", choices=FEEDBACK, optional=True,
+                    default_text="continuous, zoh with noise or delay"),
+    map=Option("add the most robust cell of this robustness map", kind="text"),
+    controller=Option("add a candidate: a law (built-in name or MODULE:NAME, a law of your own) with --gain values",
+                      kind="text", metavar="LAW"),
+    gain=Option("a gain of --controller's law (repeatable)", kind="text", repeat=True, metavar="NAME=VALUE",
+                default_text="the law's documented values"),
+    duration=Option("per rollout of --controller's candidate", unit="s", minimum=0, strict=True, optional=True,
+                    default_text=f"{CONTROLLER_DURATION:g}"),
+    out=Option("JSON report", kind="text"),
+    force=FORCE,
+    engine=ENGINE, dtype=DTYPE,
+)
 def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None = None, vary=None,
                     plant_set: Mapping[str, float] | None = None, obs_noise: float = 0.0, delay: float = 0.0,
                     torque_limit: float = math.inf, feedback: str | None = None, map: str | Path | None = None,
@@ -184,23 +207,22 @@ def rank_robustness(*, model=None, plants: Mapping[str, Sequence[float]] | None 
     import jax
 
     from spong_mj.core.files import check_writable
-    from spong_mj.studies._keywords import choice, keyword_names, number, renamed, study_model
+    from spong_mj.studies._keywords import keyword_names, renamed, study_model
 
     who = "rank_robustness"
     given = renamed(who, {"map": map}, old, ROBUSTNESS_ALIASES, keyword_names(rank_robustness))
     map_path = given["map"]
-    obs_noise = number(who, "obs_noise", obs_noise, closed=True)
-    delay = number(who, "delay", delay, closed=True)
-    delay_steps(delay, DT)  # refused here unless whole steps
-    torque_limit = number(who, "torque_limit", torque_limit, finite=False)
     if duration is not None and controller is None:
         raise InputError("duration is the run of controller's candidate: give controller too",
                          options=("duration", "controller"), context=who)
-    duration = number(who, "duration", CONTROLLER_DURATION if duration is None else duration)
-    choice(who, "engine", engine, ("mjx", "analytic"))
-    choice(who, "dtype", dtype, ("float32", "float64"))
-    feedback = choice(who, "feedback", feedback, FEEDBACK) if feedback is not None else (
-        "zoh" if (obs_noise or delay) else "continuous")
+    checked = check_keywords(rank_robustness, who, obs_noise=obs_noise, delay=delay, torque_limit=torque_limit,
+                             duration=CONTROLLER_DURATION if duration is None else duration, engine=engine,
+                             dtype=dtype, feedback=feedback)
+    obs_noise, delay, torque_limit, duration = (float(checked[k]) for k in ("obs_noise", "delay", "torque_limit",
+                                                                           "duration"))
+    feedback = checked["feedback"]
+    delay_steps(delay, DT)  # refused here unless whole steps
+    feedback = feedback if feedback is not None else ("zoh" if (obs_noise or delay) else "continuous")
     check_sampled(obs_noise, delay, feedback)
     if not isinstance(rule, SuccessRule):
         raise InputError(f"{who}: rule must be a SuccessRule, got {rule!r}")

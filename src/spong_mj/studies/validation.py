@@ -16,12 +16,14 @@ import numpy as np
 from spong_mj.control.lqr import PAPER_A, PAPER_B, PAPER_K, linearize_analytic, linearize_mujoco, lqr_design
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.records import Record
 from spong_mj.core.text import table
 from spong_mj.engines.mjx_terms import terms_at
 from spong_mj.model import analytic
 from spong_mj.model.mjcf import AcrobotModel, model_name
 from spong_mj.model.params import PAPER_TABLE1, PARAM_DOCS
+from spong_mj.studies._keywords import MODEL, SET
 
 PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest
 BYTES_PER_STATE = 1000  # one random state: its MuJoCo terms (as Python objects and stacked), MJX's, the analytic
@@ -206,6 +208,12 @@ VALIDATE_ALIASES = {"n_states": "states"}  # the name of earlier versions (repor
 
 
 @keyword_only("model", "states", "seed", "duration")
+@declare(
+    model=MODEL, set=SET,
+    states=Option("random states to compare", kind="whole", minimum=1, default_text=f"{DEFAULT_STATES}"),
+    seed=Option("seed of the random states", kind="whole", minimum=0, maximum=2**32 - 1),
+    duration=Option("passive trajectory length", unit="s", minimum=0, strict=True),
+)
 def validation_report(*, model=None, states: int | None = None, seed: int = 0, duration: float = 10.0,
                       set: Mapping[str, float] | None = None, **old) -> ValidationReport:
     """Everything `python -m spong_mj.validate --json` prints, as a `ValidationReport` (`as_dict()`: the
@@ -218,16 +226,16 @@ def validation_report(*, model=None, states: int | None = None, seed: int = 0, d
     (by position, or n_states=, with a DeprecationWarning)."""
     import jax
 
-    from spong_mj.studies._keywords import keyword_names, number, renamed, study_model, whole
+    from spong_mj.studies._keywords import keyword_names, renamed, study_model
 
     who = "validation_report"
     if "json" in old:
         raise InputError(f"{who}: json is the command's choice of printing; the function returns the report"
                          " (report.as_dict() is the JSON, format_report(report) the text)")
     given = renamed(who, {"states": states}, old, VALIDATE_ALIASES, keyword_names(validation_report))
-    states = whole(who, "states", DEFAULT_STATES if given["states"] is None else given["states"], 1)
-    seed = whole(who, "seed", seed, 0)
-    duration = number(who, "duration", duration)
+    checked = check_keywords(validation_report, who, seed=seed, duration=duration,
+                             states=DEFAULT_STATES if given["states"] is None else given["states"])
+    states, seed, duration = checked["states"], checked["seed"], float(checked["duration"])
     check_sizes(states, duration)
     model = study_model(who, model, set)
     with jax.enable_x64(True):
