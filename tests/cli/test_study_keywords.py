@@ -9,7 +9,7 @@ import io
 import pytest
 
 import spong_mj as sm
-from spong_mj.cli import Parser, basin, robustness, validate
+from spong_mj.cli import Parser, basin, robustness, simulate, validate
 
 # command-line only: --help, the compile cache (a process-wide switch, `spong_mj.use_compile_cache` from Python),
 # validate's --json (printing)
@@ -143,3 +143,66 @@ def test_render_has_a_flag_for_every_keyword_of_sm_render():
     keywords = {"--" + n.replace("_", "-") for n in inspect.signature(sm.render).parameters} - {"--runs", "--progress"}
     assert keywords <= flags, sorted(keywords - flags)
     assert {"--gif", "--no-progress", "--from-sweep", "--cell", "--compare", "--trajectory"} <= flags
+
+
+# the flags a command writes itself: the out files it writes by default (their help names that file)
+OWN_HELP = {"--out"}
+
+
+# simulate's flags declared elsewhere: the law's gains and options (the laws declare them), --controller,
+# --no-switch (switch=False), the disturbances (Disturbances declares them)
+SIMULATE_DECLARED_ELSEWHERE = {"--controller", "--gain", "--no-switch", "--out", "--pulses", "--seed"}
+
+
+@pytest.mark.parametrize("command, function", [(basin, sm.basin_of_attraction), (robustness, sm.rank_robustness),
+                                               (validate, sm.validation_report), (simulate, sm.simulate)])
+def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, function):
+    """One option schema: each flag of a keyword shows the help, unit, choices and default that the function declares
+    (spong_mj.core.options.declare); the success rule's flags show SuccessRule's."""
+    from spong_mj.cli import DISTURBANCE_FLAGS
+    from spong_mj.control.laws import BUILTIN_LAWS, builtin_numbers
+    from spong_mj.control.metrics import SuccessRule
+    from spong_mj.core.options import declared, describe_default
+
+    specs = {name: (spec, default) for name, spec, default in [*declared(function), *declared(SuccessRule)]}
+    elsewhere = COMMAND_ONLY | OWN_HELP
+    if command is simulate:
+        elsewhere |= SIMULATE_DECLARED_ELSEWHERE | {f[0] for f in DISTURBANCE_FLAGS} | {
+            "--" + n.replace("_", "-") for n in builtin_numbers()} | {
+            "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
+    checked = 0
+    for action in _parser(command.main)._actions:
+        flag = max(action.option_strings, key=len, default="")
+        name = flag[2:].replace("-", "_")
+        if flag in elsewhere or not flag:
+            continue
+        spec, default = specs[name]  # a flag with no declaration fails here
+        if command is simulate and name == "duration":
+            default = action.default  # the command's own duration (render's differs)
+        if command is simulate and name == "x0":
+            default = action.default  # written as text
+        assert action.help.startswith(spec.help), flag
+        if spec.unit:
+            assert f"[{spec.unit}]" in action.help, flag
+        if describe_default(spec, default) and spec.kind != "switch":
+            assert f"(default {describe_default(spec, default)})" in action.help, flag
+        assert tuple(action.choices or ()) == spec.choices, flag
+        checked += 1
+    assert checked >= 4  # validate: --model, --set, --states, --seed, --duration
+
+
+def test_a_declaration_names_only_keywords_of_its_function_and_checks_values_in_one_line():
+    from spong_mj.core.errors import InputError
+    from spong_mj.core.options import Option, check_keywords, declare
+
+    with pytest.raises(TypeError, match="no keyword 'grid'"):
+        declare(grid=Option("points"))(lambda *, grids=3: grids)
+
+    @declare(grid=Option("points", kind="whole", minimum=2))
+    def study(*, grid: int = 3):
+        return check_keywords(study, "study", grid=grid)["grid"]
+
+    assert study(grid=5) == 5
+    with pytest.raises(InputError, match=r"^study: grid must be a whole number >= 2, got 1$") as info:
+        study(grid=1)
+    assert info.value.flagged() == "--grid must be a whole number >= 2, got 1"

@@ -146,16 +146,14 @@ def _plain_progress(desc: str, unit: str):
 
 # --- options shared by simulate, render and sweep -------------------------------------------
 
-DEFAULT_X0 = "-pi/2+0.1,0,0,0"  # paper coordinates: 0.1 rad from the hanging rest
-
 
 def add_model_args(parser: argparse.ArgumentParser) -> None:
-    """--model and --set, as the studies declare them (spong_mj.studies._keywords)."""
+    """--model and --set, as spong_mj.model.params declares them."""
     from spong_mj.cli.options import add_option
-    from spong_mj.studies._keywords import MODEL, SET
+    from spong_mj.model.params import MODEL_OPTION, SET_OPTION
 
-    add_option(parser, "model", MODEL, None, defaults=True)
-    add_option(parser, "set", SET, (), defaults=True)
+    add_option(parser, "model", MODEL_OPTION, None, defaults=True)
+    add_option(parser, "set", SET_OPTION, (), defaults=True)
 
 
 def load_model_from_args(args, plant_set: dict[str, float] | None = None):
@@ -167,11 +165,11 @@ def load_model_from_args(args, plant_set: dict[str, float] | None = None):
 
 
 def add_plant_set_arg(parser) -> None:
-    """--plant-set, as the studies declare it (spong_mj.studies._keywords)."""
+    """--plant-set, as spong_mj.model.params declares it."""
     from spong_mj.cli.options import add_option
-    from spong_mj.studies._keywords import PLANT_SET
+    from spong_mj.model.params import PLANT_SET_OPTION
 
-    add_option(parser, "plant_set", PLANT_SET, (), defaults=True)
+    add_option(parser, "plant_set", PLANT_SET_OPTION, (), defaults=True)
 
 
 def plant_set_from_args(args) -> dict[str, float]:
@@ -279,21 +277,18 @@ def law_values(args, axes: bool = False) -> dict:
 
 
 def add_controller_args(parser: argparse.ArgumentParser, gains: bool = True) -> None:
-    """--controller, its gains (None: the law's documented default), capture, switch, limits."""
-    from spong_mj.control.supervisor import FEEDBACK
+    """--controller, its gains (None: the law's documented default), capture, switch, limits (the supervisor's
+    flags as `spong_mj.simulate` declares them)."""
+    from spong_mj.cli.options import add_declared
+    from spong_mj.engines.simulation import simulate
 
     g = parser.add_argument_group("controller")
     g.add_argument("--controller", default="pfl1", metavar="LAW", help=CONTROLLER_HELP)
     if gains:
         add_law_args(g)
-    g.add_argument("--capture", default="30",
-                   help="capture region: RHO or lyapunov:RHO (x~'Sx~ < RHO) or box:ANGLE,RATE (default 30)")
-    g.add_argument("--release", type=positive_float, default=math.inf,
-                   help="switch back to swing-up when x~'Sx~ exceeds this (default: never)")
+    add_declared(g, simulate, only=("capture", "release"), defaults=True)
     g.add_argument("--no-switch", action="store_true", help="never hand over to the LQR")
-    g.add_argument("--torque-limit", type=positive_float, default=math.inf, help="|tau| limit [N m] (default none)")
-    g.add_argument("--feedback", choices=FEEDBACK, default="continuous",
-                   help="continuous: torque re-evaluated at each RK4 stage (default); zoh: held over each step")
+    add_declared(g, simulate, only=("torque_limit", "feedback"), defaults=True)
 
 
 def controller_from_args(args):
@@ -368,12 +363,16 @@ def add_success_rule_args(parser: argparse.ArgumentParser) -> None:
 
 
 def add_run_args(parser: argparse.ArgumentParser, duration: float) -> None:
+    """--duration (default `duration`), --dt and --x0, as `spong_mj.simulate` declares them."""
+    from spong_mj.cli.options import add_option
+    from spong_mj.core.options import declared
+    from spong_mj.engines.simulation import DEFAULT_X0_TEXT, simulate
+
     g = parser.add_argument_group("simulation")
-    g.add_argument("--duration", type=positive_float, default=duration, help=f"simulated time [s] (default {duration:g})")
-    g.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    g.add_argument("--x0", default=DEFAULT_X0,
-                   help="initial state q1,q2,dq1,dq2 in paper coordinates, 'pi' allowed"
-                        f" (default {DEFAULT_X0}: 0.1 rad from the hanging rest)")
+    specs = {name: (spec, default) for name, spec, default in declared(simulate)}
+    add_option(g, "duration", specs["duration"][0], duration, defaults=True)
+    add_option(g, "dt", *specs["dt"], defaults=True)
+    add_option(g, "x0", specs["x0"][0], DEFAULT_X0_TEXT, defaults=True)
 
 
 # --- JAX's persistent compilation cache --------------------------------------------------------

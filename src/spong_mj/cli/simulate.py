@@ -26,13 +26,15 @@ from spong_mj.cli import (
     run,
     use_compile_cache,
 )
+from spong_mj.cli.options import add_declared
 from spong_mj.cli.parsing import parse_state
 from spong_mj.control.metrics import NONFINITE_TORQUE, SuccessRule
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import check_writable
 from spong_mj.core.steps import steps_for
-from spong_mj.engines.rollout import ENGINES, Trajectory, check_scan_steps, simulate
+from spong_mj.engines.rollout import Trajectory, check_scan_steps, simulate
 from spong_mj.engines.simulation import SIMULATE_RESERVED, check_law_for
+from spong_mj.engines.simulation import simulate as simulate_function
 from spong_mj.maps.files import save_trajectory
 
 
@@ -104,17 +106,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_model_args(parser)
     add_plant_set_arg(parser)
     add_disturbance_args(parser)
-    parser.add_argument("--engine", choices=ENGINES, default="mujoco",
-                        help="mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (default; the"
-                             " summary names the path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)")
+    add_declared(parser, simulate_function, only=("engine",), defaults=True)  # as spong_mj.simulate declares them
     add_success_rule_args(parser)
-    parser.add_argument("--dtype", choices=("float32", "float64"), default=None,
-                        help="the JAX engines' precision (default float64; MuJoCo C is float64)")
+    add_declared(parser, simulate_function, only=("dtype",), defaults=True)
     parser.add_argument("--out", metavar="FILE.npz", help="write t, q1, q2, dq1, dq2, tau, mode, energy and meta")
     add_compile_cache_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
-    if args.dtype is not None and args.engine == "mujoco":
+    if args.dtype != "float64" and args.engine == "mujoco":
         raise InputError(f"--dtype {args.dtype}: for the JAX engines (--engine mjx or analytic); MuJoCo C runs float64")
     rule = SuccessRule(window=args.window, tol=args.tol, hold_tol=args.hold_tol)
     config = controller_from_args(args)
@@ -134,8 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         jax.config.update("jax_enable_x64", True)
     check_scan_steps(args.engine, steps_for(args.duration, args.dt))  # before it is announced
     announce_run(model, config, x0, args.duration, args.dt, args.engine)
-    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=rule,
-                    controller_model=nominal, disturbances=disturbances, dtype=args.dtype)
+    traj = simulate(model, config, x0, args.duration, args.dt, engine=args.engine, rule=rule, controller_model=nominal,
+                    disturbances=disturbances, dtype=None if args.engine == "mujoco" else args.dtype)
     print(summary(traj))
     if out:
         save_trajectory(out, traj)

@@ -23,11 +23,19 @@ from spong_mj.control.laws import Law, Nominal, check_values, law_spec, lqr_torq
 from spong_mj.core.checks import real_number, real_or_same
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
+from spong_mj.core.options import Option
 from spong_mj.model.coords import upright_error
 from spong_mj.model.params import AcrobotParams
 
 CAPTURE_KINDS = ("lyapunov", "box")
 FEEDBACK = ("continuous", "zoh")
+# the supervisor's keywords, declared once for every capability that takes them (their defaults: each one's)
+CAPTURE_OPTION = Option("capture region: RHO or lyapunov:RHO (x~'Sx~ < RHO) or box:ANGLE,RATE", kind="text")
+RELEASE_OPTION = Option("switch back to swing-up when x~'Sx~ exceeds this", minimum=0, strict=True, finite=False,
+                        default_text="never")
+TORQUE_LIMIT_OPTION = Option("|tau| limit", unit="N m", minimum=0, strict=True, finite=False)
+FEEDBACK_OPTION = Option("continuous: torque re-evaluated at each RK4 stage; zoh: held over each step", kind="choice",
+                         choices=FEEDBACK)
 SWING, BALANCE = 0, 1  # supervisor modes
 
 

@@ -157,11 +157,10 @@ def check_declared(name: str, spec: Option, value: Any) -> Any:
     return number
 
 
-def option_of(source, name: str, default: Any = dataclasses.MISSING, **changes) -> Any:
-    """A dataclass field declaring the option `name` of `source` (a dataclass or a declared function) again,
-    with `changes` to its Option (the default: source's, unless given): one declaration, used twice."""
-    for keyword, spec, declared_default in declared(source):
+def option_spec(source, name: str) -> Option:
+    """The `Option` that `source` (a dataclass or a declared function) declares for `name`."""
+    for keyword, spec, _ in declared(source):
         if keyword == name:
-            return option(declared_default if default is dataclasses.MISSING else default,
-                          **{**dataclasses.asdict(spec), **changes})
+            return spec
     raise TypeError(f"{getattr(source, '__qualname__', source)} declares no option {name!r}")
+

@@ -11,14 +11,38 @@ from typing import Any, Mapping
 from spong_mj.control.law_checks import check_law
 from spong_mj.control.laws import Law
 from spong_mj.control.metrics import SuccessRule
-from spong_mj.control.supervisor import Capture, ControllerConfig
+from spong_mj.control.supervisor import (
+    CAPTURE_OPTION,
+    FEEDBACK_OPTION,
+    RELEASE_OPTION,
+    TORQUE_LIMIT_OPTION,
+    Capture,
+    ControllerConfig,
+)
 from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option, declare, option_spec
 from spong_mj.engines._compile.tracer import trace
+from spong_mj.model.params import MODEL_OPTION, PLANT_SET_OPTION, SET_OPTION
 
 DEFAULT_X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)  # paper coordinates: 0.1 rad from the hanging rest
+DEFAULT_X0_TEXT = "-pi/2+0.1,0,0,0"  # DEFAULT_X0 as the command line writes it
 SIMULATE_ENGINES = ("mujoco", "mjx", "analytic")
 
 
+@declare(
+    duration=Option("simulated time", unit="s", minimum=0, strict=True),
+    dt=Option("RK4 step", unit="s", minimum=0, strict=True),
+    x0=Option("initial state q1,q2,dq1,dq2 in paper coordinates, 'pi' allowed", kind="state",
+              default_text=f"{DEFAULT_X0_TEXT}: 0.1 rad from the hanging rest"),
+    engine=Option("mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (the summary names the"
+                  " path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)", kind="choice",
+                  choices=SIMULATE_ENGINES),
+    model=MODEL_OPTION, set=SET_OPTION, plant_set=PLANT_SET_OPTION,
+    capture=CAPTURE_OPTION, release=RELEASE_OPTION, torque_limit=TORQUE_LIMIT_OPTION, feedback=FEEDBACK_OPTION,
+    window=option_spec(SuccessRule, "window"), tol=option_spec(SuccessRule, "tol"),
+    hold_tol=option_spec(SuccessRule, "hold_tol"),
+    dtype=Option("the JAX engines' precision (MuJoCo C is float64)", kind="choice", choices=("float32", "float64")),
+)
 def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e-3, x0=DEFAULT_X0,
              engine: str = "mujoco", model=None, set: Mapping[str, float] | None = None,
              plant_set: Mapping[str, float] | None = None, capture: "str | Capture" = "30",

@@ -20,12 +20,11 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.options import check_declared, declared, option
 from spong_mj.core.steps import steps_for
 from spong_mj.engines.batch import KERNELS, check_sampled
-from spong_mj.engines.simulation import check_law_for
+from spong_mj.engines.simulation import DEFAULT_X0, check_law_for
 from spong_mj.model.params import PARAM_DOCS, PLANT_AXES
 
 ENGINES = ("mjx", "analytic")
 DTYPES = ("float32", "float64")
-DEFAULT_X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)  # paper coordinates: 0.1 rad from the hanging rest
 MAX_UNROLL = 64  # --unroll 2 compiled the large MJX map 1.8x longer than 1 (bench/README.md)
 
 

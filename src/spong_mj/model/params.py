@@ -14,6 +14,7 @@ from typing import Any, Mapping, NamedTuple
 
 from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option
 
 # Names, units and meaning, in the paper's notation.
 PARAM_DOCS: dict[str, str] = {
@@ -28,6 +29,12 @@ PARAM_DOCS: dict[str, str] = {
     "g": "gravitational acceleration [m/s^2]",
 }
 
+# the keywords that choose a model, declared once for every capability that takes them (their defaults: each one's)
+MODEL_OPTION = Option("MJCF file", kind="file", metavar="PATH", optional=True, default_text="models/acrobot.xml")
+SET_OPTION = Option(f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})", kind="assignments",
+                    metavar="NAME=VALUE", dest="overrides")
+PLANT_SET_OPTION = Option("a plant parameter different from the controller's model (repeatable; the controller keeps"
+                          " the nominal model)", kind="assignments", metavar="NAME=VALUE")
 
 # The parameters a simulated plant can vary (l2 does not enter eqs. (1)-(2)).
 PARAM_RANGE = (1e-9, 1e9)  # SI units: m1 = 1e308 overflowed the LQR design, g = 1e-300 left it singular

@@ -13,17 +13,11 @@ from typing import Any, Mapping
 from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option
-from spong_mj.model.params import PARAM_DOCS
 
-# the keywords the studies share, declared once (their defaults are each function's)
-MODEL = Option("MJCF file", kind="file", metavar="PATH", optional=True, default_text="models/acrobot.xml")
-SET = Option(f"override a model parameter, repeatable ({', '.join(PARAM_DOCS)})", kind="assignments",
-             metavar="NAME=VALUE", dest="overrides")
+# the keywords the batched studies share, declared once (their defaults are each function's; the model's and the
+# supervisor's: spong_mj.model.params, spong_mj.control.supervisor)
 ENGINE = Option("the batch's engine: mjx (MJX) or analytic (JAX eqs. 1-2)", kind="choice", choices=("mjx", "analytic"))
 DTYPE = Option("the batch's precision", kind="choice", choices=("float32", "float64"))
-PLANT_SET = Option("a plant parameter different from the controller's model (repeatable; the controller keeps the"
-                   " nominal model)", kind="assignments", metavar="NAME=VALUE")
-TORQUE_LIMIT = Option("|tau| limit", unit="N m", minimum=0, strict=True, finite=False)
 FORCE = Option("overwrite an existing --out", kind="switch")
 
 

@@ -12,12 +12,13 @@ from typing import Callable, Mapping
 import numpy as np
 
 from spong_mj.control.metrics import SuccessRule
-from spong_mj.control.supervisor import Capture
+from spong_mj.control.supervisor import TORQUE_LIMIT_OPTION, Capture
 from spong_mj.core.checks import real_number
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
-from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE, MODEL, SET, TORQUE_LIMIT
+from spong_mj.model.params import MODEL_OPTION, SET_OPTION
+from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE
 from spong_mj.studies.basin import (
     DEFAULT_BOX,
     DEFAULT_SLICES,
@@ -38,7 +39,7 @@ RHO_SWEEP_DURATION = 20.0  # [s] per rollout of the rho sweep's Sigma1 map, as t
 
 @keyword_only("model")
 @declare(
-    model=MODEL, set=SET,
+    model=MODEL_OPTION, set=SET_OPTION,
     box=Option("half-widths of the sampling box around upright, q1=A,q2=B,dq1=C,dq2=D", kind="text",
                default_text=",".join(f"{k}={v:g}" for k, v in DEFAULT_BOX.items())),
     slice=Option("a 2-D slice, two state names (repeatable)", kind="text", repeat=True, metavar="A,B",
@@ -50,7 +51,7 @@ RHO_SWEEP_DURATION = 20.0  # [s] per rollout of the rho sweep's Sigma1 map, as t
                   default_text=f"{DEFAULT_LEVELS[0]:g}:{DEFAULT_LEVELS[1]:g}"),
     seed=Option("seed of the samples", kind="whole", minimum=0),
     duration=Option("per rollout", unit="s", minimum=0, strict=True),
-    torque_limit=TORQUE_LIMIT,
+    torque_limit=TORQUE_LIMIT_OPTION,
     capture=Option("the supervisor's capture level to compare with", minimum=0, strict=True,
                    default_text=f"{Capture().level:g}"),
     check=Option("fresh states inside rho* to re-check", kind="whole", minimum=0),

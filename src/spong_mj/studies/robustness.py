@@ -17,7 +17,7 @@ import numpy as np
 
 from spong_mj.control.disturbances import delay_steps, observation_disturbances
 from spong_mj.control.metrics import SuccessRule
-from spong_mj.control.supervisor import FEEDBACK, ControllerConfig
+from spong_mj.control.supervisor import FEEDBACK, TORQUE_LIMIT_OPTION, ControllerConfig
 from spong_mj.core.checks import real_or_same
 from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
@@ -25,7 +25,8 @@ from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.records import Record
 from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values, check_sampled
 from spong_mj.engines.simulation import check_law_for
-from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE, MODEL, PLANT_SET, SET, TORQUE_LIMIT
+from spong_mj.model.params import MODEL_OPTION, PLANT_SET_OPTION, SET_OPTION
+from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE
 
 DURATIONS = {"pfl1": 20.0, "pfl2": 60.0, "energy": 20.0}
 DT = 1e-3  # the rankings' RK4 step [s]
@@ -155,13 +156,13 @@ def _plants(who: str, plants: Mapping) -> dict[str, np.ndarray]:
 
 @keyword_only("model", "plants")
 @declare(
-    model=MODEL, set=SET,
+    model=MODEL_OPTION, set=SET_OPTION,
     vary=Option("plant parameter values (repeatable; the plants are their product)", kind="variations",
                 metavar="NAME=±PCT:N", default_text=", ".join(f"{n}=±{p:g}:{k}" for n, p, k in DEFAULT_VARY)),
-    plant_set=PLANT_SET,
+    plant_set=PLANT_SET_OPTION,
     obs_noise=Option("std of state measurement noise", unit="rad, rad/s", minimum=0),
     delay=Option("measurement delay, a whole number of 1 ms steps", unit="s", minimum=0),
-    torque_limit=TORQUE_LIMIT,
+    torque_limit=TORQUE_LIMIT_OPTION,
     feedback=Option("continuous or zoh", kind="choice", choices=FEEDBACK, optional=True,
                     default_text="continuous, zoh with noise or delay"),
     map=Option("add the most robust cell of this robustness map", kind="text"),

@@ -22,8 +22,7 @@ from spong_mj.core.text import table
 from spong_mj.engines.mjx_terms import terms_at
 from spong_mj.model import analytic
 from spong_mj.model.mjcf import AcrobotModel, model_name
-from spong_mj.model.params import PAPER_TABLE1, PARAM_DOCS
-from spong_mj.studies._keywords import MODEL, SET
+from spong_mj.model.params import MODEL_OPTION, PAPER_TABLE1, PARAM_DOCS, SET_OPTION
 
 PASSIVE_START = np.array([-np.pi / 2 + 0.5, 0.0, 0.0, 0.0])  # 0.5 rad from the hanging rest
 BYTES_PER_STATE = 1000  # one random state: its MuJoCo terms (as Python objects and stacked), MJX's, the analytic
@@ -209,7 +208,7 @@ VALIDATE_ALIASES = {"n_states": "states"}  # the name of earlier versions (repor
 
 @keyword_only("model", "states", "seed", "duration")
 @declare(
-    model=MODEL, set=SET,
+    model=MODEL_OPTION, set=SET_OPTION,
     states=Option("random states to compare", kind="whole", minimum=1, default_text=f"{DEFAULT_STATES}"),
     seed=Option("seed of the random states", kind="whole", minimum=0, maximum=2**32 - 1),
     duration=Option("passive trajectory length", unit="s", minimum=0, strict=True),
