@@ -21,10 +21,10 @@ from spong_mj.cli import (
     add_model_args,
     law_settings,
     load_model_from_args,
-    positive_float,
     run,
     use_compile_cache,
 )
+from spong_mj.cli.options import add_declared
 from spong_mj.cli.parsing import defaults_of, parse_names
 from spong_mj.core.errors import InputError
 
@@ -34,19 +34,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from spong_mj.studies.scores.scoring import CRITERIA, Scorer
 
     parser = Parser(prog="python -m spong_mj.score", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
-    parser.add_argument("--profile", choices=leaderboard.PROFILES, default="spong",
-                        help="'spong': constants scaled to Spong's plant (default); 'leaderboard': as published")
+    # the scores' flags as Scorer declares its keywords (help, type, range, default)
+    add_declared(parser, Scorer, only=("profile",), defaults=True)
     parser.add_argument("--controller", metavar="LAW", default=None,
                         help="score this law (built-in name or MODULE:NAME) with the gains given, instead of the"
                              " default settings")
     add_law_args(parser)
     parser.add_argument("--label", default=None,
                         help="with --controller: the card's label and file name (default: the law and its gains)")
-    parser.add_argument("--criteria", default=",".join(CRITERIA),
-                        help=f"robustness criteria, comma-separated (default all: {','.join(CRITERIA)})")
-    parser.add_argument("--torque-limit", type=positive_float, default=None,
-                        help="|tau| limit [N m] (default: the profile's, 6 N m scaled: 62.6 N m on Spong's arm)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the noise and perturbation draws (default 0)")
+    add_declared(parser, Scorer, only=("criteria", "torque_limit", "seed"), defaults=True)
     parser.add_argument("--out", default="runs/scores",
                         help="folder for the JSON cards and figures (default runs/scores/; `make scores` writes the"
                              " committed scores/)")
@@ -67,9 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         score_cards,
     )
 
-    criteria = parse_names(args.criteria, "--criteria", CRITERIA, "criterion")
-    if not 0 <= args.seed < 2**32:
-        raise InputError(f"--seed must be a whole number in [0, 2^32), got {args.seed}")
+    criteria = CRITERIA if args.criteria is None else parse_names(args.criteria, "--criteria", CRITERIA, "criterion")
     if args.controller is not None:
         from spong_mj.control.laws import resolve_law
         from spong_mj.control.supervisor import ControllerConfig
