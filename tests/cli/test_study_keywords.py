@@ -9,7 +9,8 @@ import io
 import pytest
 
 import spong_mj as sm
-from spong_mj.cli import Parser, basin, robustness, simulate, validate
+from spong_mj.cli import Parser, basin, robustness, score, simulate, validate
+from spong_mj.studies.scores.scoring import Scorer
 
 # command-line only: --help, the compile cache (a process-wide switch, `spong_mj.use_compile_cache` from Python),
 # validate's --json (printing)
@@ -154,8 +155,14 @@ OWN_HELP = {"--out"}
 SIMULATE_DECLARED_ELSEWHERE = {"--controller", "--gain", "--no-switch", "--out", "--pulses", "--seed"}
 
 
+# score's flags declared elsewhere or its own: the law's (as simulate's), --controller, --label (the card's name),
+# --json (printing), --force (the card files)
+SCORE_OWN = {"--controller", "--gain", "--label", "--json", "--force"}
+
+
 @pytest.mark.parametrize("command, function", [(basin, sm.basin_of_attraction), (robustness, sm.rank_robustness),
-                                               (validate, sm.validation_report), (simulate, sm.simulate)])
+                                               (validate, sm.validation_report), (simulate, sm.simulate),
+                                               (score, Scorer)])
 def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, function):
     """One option schema: each flag of a keyword shows the help, unit, choices and default that the function declares
     (spong_mj.core.options.declare); the success rule's flags show SuccessRule's."""
@@ -164,8 +171,14 @@ def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, fu
     from spong_mj.control.metrics import SuccessRule
     from spong_mj.core.options import declared, describe_default
 
-    specs = {name: (spec, default) for name, spec, default in [*declared(function), *declared(SuccessRule)]}
+    from spong_mj.model.params import MODEL_OPTION, SET_OPTION
+
+    specs = {"model": (MODEL_OPTION, None), "set": (SET_OPTION, None)}  # as every command declares them
+    specs |= {name: (spec, default) for name, spec, default in [*declared(function), *declared(SuccessRule)]}
     elsewhere = COMMAND_ONLY | OWN_HELP
+    if command is score:
+        elsewhere |= SCORE_OWN | {"--" + n.replace("_", "-") for n in builtin_numbers()} | {
+            "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
     if command is simulate:
         elsewhere |= SIMULATE_DECLARED_ELSEWHERE | {f[0] for f in DISTURBANCE_FLAGS} | {
             "--" + n.replace("_", "-") for n in builtin_numbers()} | {
@@ -186,7 +199,7 @@ def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, fu
             assert f"[{spec.unit}]" in action.help, flag
         if describe_default(spec, default) and spec.kind != "switch":
             assert f"(default {describe_default(spec, default)})" in action.help, flag
-        assert tuple(action.choices or ()) == spec.choices, flag
+        assert tuple(action.choices or ()) == (spec.choices if spec.kind == "choice" else ()), flag
         checked += 1
     assert checked >= 4  # validate: --model, --set, --states, --seed, --duration
 
