@@ -43,7 +43,7 @@ def test_summary_reports_capture_time(capsys):
         (["--duration", "1.0005"], "whole multiple of dt"),
         (["--x0", "1,2,3"], "--x0 expects 4 comma-separated numbers"),
         (["--capture", "sphere:3"], "expected RHO, lyapunov:RHO or box:ANGLE,RATE"),
-        (["--torque-limit", "0"], "argument --torque-limit: '0' must be a finite number > 0"),
+        (["--torque-limit", "0"], "argument --torque-limit: '0' must be a number > 0 (inf for none)"),
         (["--out", "/proc/nope/x.npz"], "cannot create folder"),
         (["--out", "run.txt"], "must end in .npz"),
         (["--set", "m1=0"], "m1 must be > 0"),

@@ -181,7 +181,7 @@ def test_cli_score_objective_with_a_capture_constraint_and_verification(tmp_path
     (["--range", "kp=0:10"], "0 is outside the law's range for kp"),
     (["--range", "kp"], "--range expects NAME=LO:HI"),
     (["--objective", "speed"], "invalid choice: 'speed'"),
-    (["--max-time", "-1"], "must be a finite number > 0"),
+    (["--max-time", "-1"], "must be a number > 0 (inf for none)"),
     (["--min-capture-rate", "2"], "--min-capture-rate must lie in"),
     (["--controller", "lqr"], "lqr has no gains to tune"),
     (["--criteria", "model", "--objective", "time"], "--criteria chooses the robustness score's criteria"),

@@ -19,6 +19,7 @@ from spong_mj.cli.parsing import (
     parse_vary,
     positive_float,
     positive_int,
+    positive_or_inf,
     whole_at_least,
 )
 from spong_mj.core.errors import InputError
@@ -32,6 +33,8 @@ def number_type(spec: Option):
         if low is not None and spec.maximum is not None:
             return bounded_int(low, int(spec.maximum))
         return int if low is None else positive_int if low == 1 else whole_at_least(low)
+    if spec.minimum == 0 and spec.strict and not spec.finite:
+        return positive_or_inf
     if spec.minimum == 0:
         return positive_float if spec.strict else nonnegative_float
     return None

@@ -180,13 +180,13 @@ def parse_vary(text: str) -> tuple[str, float, int]:
 
 
 # argparse types: a number that argparse refuses in one line, naming the text and what is allowed
-def _float_type(kind: str, check: Callable[[float], bool]):
+def _float_type(kind: str, check: Callable[[float], bool], infinite: bool = False):
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not math.isfinite(value) or not check(value):
+        if math.isnan(value) or (math.isinf(value) and not infinite) or not check(value):
             raise argparse.ArgumentTypeError(f"{text!r} must be {kind}")
         return value
 
@@ -197,6 +197,7 @@ def _float_type(kind: str, check: Callable[[float], bool]):
 finite_float = _float_type("a finite number", lambda v: True)
 positive_float = _float_type("a finite number > 0", lambda v: v > 0)
 nonnegative_float = _float_type("a finite number >= 0", lambda v: v >= 0)
+positive_or_inf = _float_type("a number > 0 (inf for none)", lambda v: v > 0, infinite=True)
 
 
 def bounded_int(low: int, high: int):

@@ -42,7 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_law_args(parser)
     parser.add_argument("--label", default=None,
                         help="with --controller: the card's label and file name (default: the law and its gains)")
-    add_declared(parser, Scorer, only=("criteria", "torque_limit", "seed"), defaults=True)
+    add_declared(parser, Scorer, only=("criteria", "torque_limit", "capture", "release", "seed"), defaults=True)
     parser.add_argument("--out", default="runs/scores",
                         help="folder for the JSON cards and figures (default runs/scores/; `make scores` writes the"
                              " committed scores/)")
@@ -93,13 +93,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     import time
 
     model = load_model_from_args(args)
+    supervisor = {"capture": args.capture, "release": args.release}  # None: the profile's
     paths = card_paths(settings, out, force=args.force, profile=args.profile, criteria=criteria, engine=args.engine,
-                       dtype=args.dtype, seed=args.seed, torque_limit=args.torque_limit, model=model)
+                       dtype=args.dtype, seed=args.seed, torque_limit=args.torque_limit, model=model, **supervisor)
     sys.stderr.write(f"scoring {len(settings)} setting(s), each 1 + the criteria's runs, on the {args.engine} engine"
                      " (one compiled batch per law and disturbance group: a minute or so on a CPU) ...\n")
     t0 = time.perf_counter()
     cards = score_cards(settings, profile=args.profile, criteria=criteria, engine=args.engine, dtype=args.dtype,
-                        model=model, seed=args.seed, torque_limit=args.torque_limit)
+                        model=model, seed=args.seed, torque_limit=args.torque_limit, **supervisor)
     written = []
     for card, (path, _) in zip(cards, paths):
         written += [card.write_json(path), plot_card(card, path.with_name(path.stem + ".png"))]
@@ -110,7 +111,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         st = cards[0].settings
         print(f"{leaderboard.VERSION}; profile {args.profile}: dt {st['dt']:g} s, {st['duration']:g} s,"
-              f" |tau| <= {st['torque_limit']:g} N m, {args.engine} engine, seed {args.seed}")
+              f" |tau| <= {st['torque_limit']:g} N m, {args.engine} engine, seed {args.seed};"
+              f" supervisor {cards[0].run['supervisor']['describe']}")
         print(card_table(cards))
         for note in filter(None, map(nonfinite_note, cards)):
             print(note)
@@ -124,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 SCORE_KEYS = ("score", "profile", "criteria", "seed")
 # what the leaderboard fixes: refused with --score
 NOT_WITH_SCORE = ("duration", "dt", "x0", "feedback", "window", "tol", "hold_tol", "vary", "obs_noise", "delay",
-                  "noise_samples", "plant_set", "rho", "release")
+                  "noise_samples", "plant_set", "rho")
 
 
 def run_score_map(args, given: dict, config, out: Path, verify_n: int, *, progress: bool, force: bool) -> int:

@@ -75,6 +75,12 @@ class Settings:
 
 
 PROFILES = ("leaderboard", "spong")
+# each profile's supervisor: (capture level of x~'Sx~, latched).  'leaderboard': DFKI's PFL + LQR controllers'
+# switch (double_pendulum 1e8544e, controller/partial_feedback_linearization/symbolic_pfl.py,
+# SymbolicPFLAndLQRController with lqr/lqr_controller.py's cost_to_go_cut = 15): the LQR at every step whose
+# x~'Sx~ <= 15, the swing-up law otherwise, never latched (on the package's LQR, eq. 28: DFKI's Q and R differ).
+# 'spong': the package's, the LQR from the first x~'Sx~ < 30 on.
+SUPERVISORS = {"leaderboard": (15.0, False), "spong": (30.0, True)}
 
 
 def settings(profile: str, params: dict, spong_x0: tuple[float, float, float, float]) -> Settings:

@@ -17,7 +17,14 @@ import numpy as np
 from spong_mj.control import leaderboard
 from spong_mj.core.errors import InputError
 from spong_mj.engines.simulation import check_law_for
-from spong_mj.studies.scores.scoring import CRITERIA, MODEL_PARAMETERS, PopulationScores, score_population
+from spong_mj.studies.scores.scoring import (
+    CRITERIA,
+    MODEL_PARAMETERS,
+    PopulationScores,
+    card_supervisor,
+    score_population,
+    supervisor_record,
+)
 
 LEVEL_LABELS = {"velocity_noise": "velocity noise σ [rad/s]", "torque_noise": "torque noise σ [N m]",
                 "torque_response": "torque response factor k [-]", "delay": "measurement delay [s]",
@@ -68,7 +75,8 @@ def cards_from(scores: "PopulationScores", labels: Sequence[str]) -> list[ScoreC
                 "x0": list(st.x0), "normalize": st.normalize, "similarity_factors": dict(zip(
                     ("mass", "length", "time", "torque"), st.factors)), "criteria": list(p.criteria)}
     run = {"engine": scores.engine, "dtype": scores.dtype, "seed": scores.seed, "feedback": "zoh",
-           "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores.timing["wall_s"]}
+           "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores.timing["wall_s"],
+           "supervisor": supervisor_record(config.capture)}
     levels = {k: np.asarray(v).tolist() for k, v in p.levels.items()}
     cards = []
     for i, label in enumerate(labels):
@@ -151,7 +159,7 @@ def score_cards(settings: Sequence[tuple[str, str, dict]] | None = None, **optio
     return [_with_digest(cards[i], settings[i][1], settings[i][2], options) for i in range(len(settings))]
 
 
-DIGEST_OPTIONS = ("profile", "criteria", "engine", "dtype", "seed", "torque_limit", "model")
+DIGEST_OPTIONS = ("profile", "criteria", "engine", "dtype", "seed", "torque_limit", "model", "capture", "release")
 
 
 def _with_digest(card: ScoreCard, law: Any, gains: dict, options: dict) -> ScoreCard:
@@ -160,15 +168,16 @@ def _with_digest(card: ScoreCard, law: Any, gains: dict, options: dict) -> Score
     return dataclasses.replace(card, run={**card.run, "config_sha256": digest})
 
 
-SCORE_KEYWORDS = ("label", "profile", "criteria", "engine", "model", "seed", "dtype", "torque_limit", "chunk_cells",
-                  "progress")  # score()'s own keywords: no gain may be named so
+SCORE_KEYWORDS = ("label", "profile", "criteria", "engine", "model", "seed", "dtype", "torque_limit", "capture",
+                  "release", "chunk_cells", "progress")  # score()'s own keywords: no gain may be named so
 
 
 def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = "spong", **options) -> ScoreCard:
     """The score card of one setting: controller (a law name, 'module:NAME', a Law or a ControllerConfig)
     with its gains as keywords (defaults: the law's documented values); profile 'spong' or 'leaderboard';
-    other options: `spong_mj.studies.scores.scoring.score_population`'s (criteria, engine, model, seed, dtype, torque_limit)."""
-    from spong_mj.control.supervisor import ControllerConfig
+    other options: `spong_mj.studies.scores.scoring.score_population`'s (criteria, engine, model, seed, dtype, torque_limit,
+    capture, release: the supervisor, the profile's by default)."""
+    from spong_mj.control.supervisor import Capture, ControllerConfig
 
     keys = set(SCORE_KEYWORDS) - {"label", "profile"}
     run_options = {k: options.pop(k) for k in list(options) if k in keys}
@@ -182,18 +191,21 @@ def score(controller: Any = "pfl1", *, label: str | None = None, profile: str = 
     scores = score_population(config, None, profile=profile, **run_options)
     values = dict(config.values)
     card = cards_from(scores, [label or f"{name} ({', '.join(f'{k} {v:g}' for k, v in values.items())})"])[0]
-    return _with_digest(card, config.law, values, {"profile": profile, **run_options})
+    own = {} if config.capture == Capture() else {"capture": config.capture}  # a config's own supervisor
+    return _with_digest(card, config.law, values, {"profile": profile, **own, **run_options})
 
 
 def card_digest(law: Any, gains: dict, *, profile: str = "spong", criteria: Sequence[str] | None = None,
                 engine: str = "analytic", dtype: str = "float32", seed: int = 0, torque_limit: float | None = None,
-                model=None) -> str:
+                model=None, capture=None, release: float | None = None) -> str:
     """What decides a card's numbers, hashed: the law and all its gains, the profile, the criteria, the seed,
-    the torque limit given (None: the profile's), the engine, the dtype and the model's physics.  A card file
-    that records another digest holds another result."""
+    the torque limit given (None: the profile's), the engine, the dtype, the model's physics and the
+    supervisor (`card_supervisor`; where it is the package's default, latched at 30, the digest is the one of
+    the cards written before cards recorded it).  A card file that records another digest holds another
+    result."""
     import hashlib
 
-    from spong_mj.control.supervisor import ControllerConfig
+    from spong_mj.control.supervisor import Capture, ControllerConfig
     from spong_mj.model.mjcf import AcrobotModel, load_model
     from spong_mj.studies.scores.scoring import check_criteria
 
@@ -204,6 +216,9 @@ def card_digest(law: Any, gains: dict, *, profile: str = "spong", criteria: Sequ
            "profile": profile, "criteria": list(check_criteria(criteria)), "engine": engine, "dtype": dtype,
            "seed": int(seed), "torque_limit": None if torque_limit is None else float(torque_limit),
            "physics_sha256": model.physics_sha256}
+    supervisor = card_supervisor(profile, config.capture, capture, release) if config.switch else config.capture
+    if supervisor != Capture():
+        key["supervisor"] = supervisor_record(supervisor)
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 

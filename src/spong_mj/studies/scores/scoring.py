@@ -23,7 +23,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from spong_mj.control import leaderboard
-from spong_mj.control.supervisor import TORQUE_LIMIT_OPTION
+from spong_mj.control.supervisor import CAPTURE_OPTION, RELEASE_OPTION, TORQUE_LIMIT_OPTION, Capture
 from spong_mj.core.deprecation import deprecated_alias
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, declare
@@ -57,6 +57,38 @@ def default_compile_threads(platform: str, n_groups: int) -> int:
     return n_groups if platform == "gpu" else 1
 
 
+def card_supervisor(profile: str, own: Capture, capture: "str | Capture | None" = None,
+                    release: float | None = None) -> Capture:
+    """The supervisor a card runs.  Its capture: `capture` (RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture),
+    else the config's own where it is not the default Capture(), else the profile's level
+    (`leaderboard.SUPERVISORS`: 15 on the leaderboard profile, 30 on spong's).  Its release: `release`, else
+    the given capture's or config's where finite, else the profile's rule: at the capture level on the
+    leaderboard profile (the LQR whenever x~'Sx~ < level, as DFKI's PFL + LQR controllers switch), never on
+    spong's (latched)."""
+    import math
+
+    level, latched = leaderboard.SUPERVISORS[profile]
+    if capture is not None:
+        chosen = Capture.parse(capture) if isinstance(capture, str) else capture
+        if not isinstance(chosen, Capture):
+            raise InputError(f"capture must be RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture, got {capture!r}",
+                             options=("capture",))
+    else:
+        chosen = own if own != Capture() else Capture(level=level)
+    if release is None and math.isinf(chosen.release) and not latched and chosen.kind == "lyapunov":
+        release = chosen.level
+    return chosen if release is None else dataclasses.replace(chosen, release=release)
+
+
+def supervisor_record(capture: Capture) -> dict[str, Any]:
+    """A card's record of its supervisor: the capture's kind, level (or box), release (None: never) and text."""
+    import math
+
+    region = {"level": capture.level} if capture.kind == "lyapunov" else {"angle": capture.angle, "rate": capture.rate}
+    return {"kind": capture.kind, **region, "release": None if math.isinf(capture.release) else capture.release,
+            "describe": capture.describe()}
+
+
 def check_swing_up(law) -> None:
     """Refuse a law that only balances: the leaderboard starts hanging down and scores a swing-up."""
     if law.balance_only:
@@ -71,19 +103,24 @@ def check_swing_up(law) -> None:
          engine=ENGINE, dtype=DTYPE,
          seed=Option("seed of the noise and perturbation draws", kind="whole", minimum=0, maximum=2**32 - 1),
          torque_limit=dataclasses.replace(TORQUE_LIMIT_OPTION, optional=True,
-                                          default_text="the profile's, 6 N m scaled: 62.6 N m on Spong's arm"))
+                                          default_text="the profile's, 6 N m scaled: 62.6 N m on Spong's arm"),
+         capture=dataclasses.replace(CAPTURE_OPTION, optional=True, default_text="the profile's: leaderboard 15,"
+                                     " spong 30"),
+         release=dataclasses.replace(RELEASE_OPTION, optional=True, default_text="the profile's: leaderboard the"
+                                     " capture level (the LQR whenever x~'Sx~ < it), spong never"))
 class Scorer:
     """The leaderboard scores of settings of one law: `scorer(gains)` with gains[name] (P,) for the
     gains in `names` (the config's other gains fixed) -> `aggregate`'s dict.  Each group of cells
     with the same disturbances (`Plan.groups`: the delay's history, say, only where the delay is
     the criterion) is one compiled batch; settings go `per_call` at a time through every group.
     compile_threads: how many groups `compiling` compiles at once (1: each as it runs; None:
-    `default_compile_threads`)."""
+    `default_compile_threads`).  capture, release: the supervisor (`card_supervisor`: the profile's by default)."""
 
     def __init__(self, config, names: Sequence[str] = (), *, profile: str = "spong",
                  criteria: Sequence[str] | None = None, engine: str = "analytic", model=None, seed: int = 0,
                  dtype: str = "float32", torque_limit: float | None = None, chunk_cells: int | None = None,
-                 kernel: str = "auto", compile_threads: int | None = None):
+                 kernel: str = "auto", compile_threads: int | None = None, capture: "str | Capture | None" = None,
+                 release: float | None = None):
         from spong_mj.control.supervisor import ControllerConfig
         from spong_mj.engines.batch import BatchRunner, CellSpec
         from spong_mj.engines.simulation import DEFAULT_X0
@@ -96,7 +133,8 @@ class Scorer:
         base = config if isinstance(config, ControllerConfig) else ControllerConfig(config)
         check_swing_up(base.law)
         check_law_for(base.law, (engine,), options=dict(base.options))
-        self.config = base.replace(feedback="zoh", torque_limit=self.torque_limit)
+        supervisor = card_supervisor(profile, base.capture, capture, release) if base.switch else base.capture
+        self.config = base.replace(feedback="zoh", torque_limit=self.torque_limit, capture=supervisor)
         self.names = tuple(names)
         for k in self.names:
             if k not in self.config.law.number_names():
