@@ -185,7 +185,8 @@ def test_tune_flags_are_the_declared_options_of_a_tuning_run():
     for name, spec, _ in declared(TuneConfig):
         if spec.cli:
             declared_flags.add(flag(name))
-            assert actions[flag(name)].help == spec.help, name
+            shown = spec.help + (f" (default {spec.default_text})" if spec.default_text else "")
+            assert actions[flag(name)].help == shown, name
             assert tuple(actions[flag(name)].choices or ()) == (spec.choices if spec.kind == "choice" else ()), name
     own = {"--help", "--controller", "--range", "--nominal", "--max-evaluations", "--max-generations", "--max-restarts",
            "--out", "--force", "--map", "--no-verify", "--quiet", "--model", "--set", "--no-compile-cache",

@@ -170,7 +170,6 @@ def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, fu
     from spong_mj.control.laws import BUILTIN_LAWS, builtin_numbers
     from spong_mj.control.metrics import SuccessRule
     from spong_mj.core.options import declared, describe_default
-
     from spong_mj.model.params import MODEL_OPTION, SET_OPTION
 
     specs = {"model": (MODEL_OPTION, None), "set": (SET_OPTION, None)}  # as every command declares them

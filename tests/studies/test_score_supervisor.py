@@ -70,3 +70,17 @@ def test_a_score_map_takes_capture_and_release(tmp_path):
                                profile="leaderboard", torque_limit=500.0, release=50.0)
     assert np.array_equal(ds["robustness"].values.ravel(), want.robustness)
     assert want.config.capture == Capture(level=15.0, release=50.0)
+
+
+def test_tune_takes_release_and_scores_with_the_profile_s_supervisor():
+    from spong_mj.model.mjcf import load_model
+    from spong_mj.studies.tuning.config import tune_config
+    from spong_mj.studies.tuning.search import Evaluator
+
+    plain = tune_config("pfl1", objective="robustness", profile="leaderboard", criteria=("delay",))
+    assert "release" not in plain.as_dict()  # never released: the fingerprint of the runs before release= existed
+    assert Evaluator(plain, load_model()).scorer.config.capture == Capture(level=15.0, release=15.0)
+    released = tune_config("pfl1", objective="robustness", profile="leaderboard", criteria=("delay",), release=40.0)
+    assert released.as_dict()["release"] == 40.0 and released.fingerprint() != plain.fingerprint()
+    assert released.controller_config().capture == Capture(release=40.0)
+    assert Evaluator(released, load_model()).scorer.config.capture == Capture(level=15.0, release=40.0)

@@ -54,7 +54,7 @@ def add_option(parser, name: str, spec: Option, default: Any = None, *, defaults
     """The flag of one declared option: its help, choices, number type or repetition.  It defaults to None
     (not given), so that a TOML file or a preset can fill it; with `defaults`, to `default`, which its help
     then shows after the unit (a repeated flag: a list of `default`'s items)."""
-    text = describe_default(spec, default) if defaults and spec.kind != "switch" else ""
+    text = describe_default(spec, default) if defaults and spec.kind != "switch" else spec.default_text or ""
     unit = f" [{spec.unit}]" if defaults and spec.unit else ""
     kwargs: dict[str, Any] = {"default": default if defaults else None,
                               "help": spec.help + unit + (f" (default {text})" if text else "")}

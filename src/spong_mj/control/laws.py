@@ -39,6 +39,7 @@ import os
 import traceback
 from typing import Any, Callable, Mapping, NamedTuple
 
+from spong_mj.control.dfki import dfki_pfl_torque
 from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
@@ -299,7 +300,15 @@ LQR = Law(
     name="lqr", title="LQR balance only", torque=lambda M, b, x, g, nominal: lqr_torque(x, nominal.K),
     balance_only=True, doc="tau = -K x~ (eq. 28), K of eq. (27)",
 )
-BUILTIN_LAWS: dict[str, Law] = {law.name: law for law in (PFL1, PFL2, ENERGY, LQR)}
+DFKI_PFL = Law(
+    name="dfki_pfl", title="DFKI's non-collocated PFL",
+    torque=lambda M, b, x, g, nominal: dfki_pfl_torque(M, b, x, g.k1, g.k2, g.k3, g.kick, nominal.lumped),
+    gains=(Gain("k1", 44.0, "DFKI PFL: q1 gain (kpos) [1/s^2]"), Gain("k2", 9.0, "DFKI PFL: dq1 gain (kvel) [1/s]"),
+           Gain("k3", 0.0, "DFKI PFL: energy gain (ken)", closed_lo=True)),
+    settings=(Gain("kick", 500.0, "DFKI PFL: the torque at rest near hanging (its torque limit) [N m]"),),
+    requires=_sigma1_requires, doc="DFKI's non-collocated PFL (spong_mj.control.dfki): q1 wrapped, the kick at rest",
+)
+BUILTIN_LAWS: dict[str, Law] = {law.name: law for law in (PFL1, PFL2, ENERGY, LQR, DFKI_PFL)}
 LAWS = tuple(BUILTIN_LAWS)
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -20,9 +19,8 @@ import numpy as np
 from spong_mj.control import leaderboard
 from spong_mj.control.supervisor import Capture
 from spong_mj.core.errors import InputError
-from spong_mj.core.options import declared
 from spong_mj.engines.compiled import program_counts
-from spong_mj.studies.scores.scoring import Scorer
+from spong_mj.studies.scores.scoring import Scorer, supervisor_keywords
 
 SCORES = ("performance", "robustness")
 
@@ -70,13 +68,11 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
         raise InputError("a score map needs at least one gain axis with more than one value")
     model = load_model(config.model, dict(config.set))
     # the supervisor: the map's capture and release where given, else the profile's (scoring.card_supervisor)
-    default_capture = next(d for n, _, d in declared(type(config)) if n == "capture")
     base = config.controller_config({k: float(v[0]) for k, v in axes.items()}).replace(capture=Capture())
     scorer = Scorer(base, tuple(mapped), profile=profile, criteria=criteria, engine=config.engine,
                     model=model, seed=seed, dtype=config.dtype, torque_limit=torque_limit,
                     kernel=config.kernel, chunk_cells=chunk_cells or config.chunk, compile_threads=compile_threads,
-                    capture=None if config.capture == default_capture else config.capture,
-                    release=None if math.isinf(config.release) else config.release)
+                    **supervisor_keywords(config))
     shape = tuple(len(axes[k]) for k in mapped)
     grid = np.meshgrid(*[axes[k] for k in mapped], indexing="ij")
     gains = {k: g.ravel() for k, g in zip(mapped, grid)}

@@ -80,6 +80,18 @@ def card_supervisor(profile: str, own: Capture, capture: "str | Capture | None" 
     return chosen if release is None else dataclasses.replace(chosen, release=release)
 
 
+def supervisor_keywords(options) -> dict[str, Any]:
+    """Scorer's capture= and release= from a map's or a tuning run's options (a dataclass with `capture` text and
+    `release`): None where they are at their declared defaults, so that the profile's supervisor runs."""
+    import math
+
+    from spong_mj.core.options import declared
+
+    default = next(d for name, _, d in declared(type(options)) if name == "capture")
+    return {"capture": None if options.capture == default else options.capture,
+            "release": None if math.isinf(options.release) else options.release}
+
+
 def supervisor_record(capture: Capture) -> dict[str, Any]:
     """A card's record of its supervisor: the capture's kind, level (or box), release (None: never) and text."""
     import math

@@ -14,7 +14,7 @@ import numpy as np
 from spong_mj.control.laws import Law, describe_parameters, law_spec, resolve_law
 from spong_mj.control.leaderboard import PROFILES
 from spong_mj.control.metrics import SuccessRule
-from spong_mj.control.supervisor import FEEDBACK, Capture, ControllerConfig
+from spong_mj.control.supervisor import FEEDBACK, RELEASE_OPTION, Capture, ControllerConfig
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import check_memory
 from spong_mj.core.options import check_declared, declared, option
@@ -149,6 +149,7 @@ class TuneConfig:
                                                         " -pi/2+0.1,0,0,0)")
     capture: str = option("30", kind="text", group=SIMULATION,
                           help="capture region: RHO, lyapunov:RHO or box:ANGLE,RATE (default 30)")
+    release: float = option(math.inf, **{**dataclasses.asdict(RELEASE_OPTION), "group": SIMULATION})
     feedback: str = option("continuous", kind="choice", choices=FEEDBACK, group=SIMULATION,
                            help="continuous (default) or zoh")
     engine: str = option("analytic", kind="choice", choices=("analytic", "mjx"),
@@ -234,8 +235,9 @@ class TuneConfig:
         clash = [k for k in gains if k in fixed and gains[k] != fixed[k]]
         if clash:
             raise InputError(f"{clash[0]} is fixed at {fixed[clash[0]]}, got {gains[clash[0]]!r}")
-        return ControllerConfig(self.law, **{**fixed, **gains}, capture=Capture.parse(self.capture),
-                                torque_limit=self.torque_limit, feedback=self.feedback)
+        capture = dataclasses.replace(Capture.parse(self.capture), release=self.release)
+        return ControllerConfig(self.law, **{**fixed, **gains}, capture=capture, torque_limit=self.torque_limit,
+                                feedback=self.feedback)
 
     def needs_capture(self) -> bool:
         """Whether evaluations run the plant set (the capture objectives or a capture constraint)."""
@@ -243,6 +245,8 @@ class TuneConfig:
 
     def as_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if math.isinf(self.release):  # never released: the runs of versions before release=, whose checkpoints resume
+            del d["release"]
         d["controller"] = law_spec(self.law, self.controller)
         d["search"] = [dataclasses.asdict(dim) for dim in self.space]
         return json.loads(json.dumps(d, default=str))

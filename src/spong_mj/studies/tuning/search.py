@@ -86,11 +86,13 @@ class Evaluator:
         self.n_plants = len(next(iter(self.plants.values()))) if self.plants else 1
         self.runner = self.scorer = None
         if config.objective in ("performance", "robustness"):
-            from spong_mj.studies.scores.scoring import Scorer
+            from spong_mj.control.supervisor import Capture
+            from spong_mj.studies.scores.scoring import Scorer, supervisor_keywords
 
-            self.scorer = Scorer(config.controller_config(), config.names(), profile=config.profile,
-                                 criteria=config.criteria, engine=config.engine, model=model, seed=config.seed,
-                                 dtype=config.dtype,
+            # the supervisor: the run's capture and release where given, else the profile's (scoring.card_supervisor)
+            self.scorer = Scorer(config.controller_config().replace(capture=Capture()), config.names(),
+                                 profile=config.profile, criteria=config.criteria, engine=config.engine, model=model,
+                                 seed=config.seed, dtype=config.dtype, **supervisor_keywords(config),
                                  torque_limit=config.torque_limit if math.isfinite(config.torque_limit) else None)
         if config.needs_capture():
             self.runner = batch_runner(model, config.controller_config(), config.names(), tuple(self.plants),

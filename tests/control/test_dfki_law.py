@@ -1,0 +1,66 @@
+"""DFKI's non-collocated PFL (`dfki_pfl`, spong_mj.control.dfki; issue 3/5, item 1): Sigma1's torque where
+neither its wrapping nor its kick acts, the wrap after a full turn of q1, the kick at rest, its energy term, and
+the same run on every engine."""
+
+import math
+
+import numpy as np
+import pytest
+
+import spong_mj as sm
+from spong_mj.control.dfki import dfki_pfl_torque
+from spong_mj.control.laws import pfl1_torque
+from spong_mj.model import analytic
+
+RNG = np.random.default_rng(7)
+
+
+@pytest.fixture(scope="module")
+def terms(model):
+    """M, b and the lumped parameters at random states whose q1 lies within half a turn of upright."""
+    c = model.params.lumped()
+    x = np.column_stack([RNG.uniform(-math.pi / 2, 3 * math.pi / 2 - 1e-3, 64), RNG.uniform(-3, 3, 64),
+                         RNG.uniform(-4, 4, 64), RNG.uniform(-6, 6, 64)])
+    return x, analytic.mass_matrix(c, x), analytic.bias(c, x), c
+
+
+def test_without_its_energy_term_it_is_sigma1_toward_upright(terms):
+    x, M, b, c = terms
+    got = dfki_pfl_torque(M, b, x, 44.0, 9.0, 0.0, 500.0, c)
+    np.testing.assert_allclose(got, pfl1_torque(M, b, x, 44.0, 9.0, math.pi / 2), rtol=1e-12, atol=1e-9)
+
+
+def test_q1_is_wrapped_so_a_full_turn_changes_nothing(terms):
+    x, M, b, c = terms
+    turned = x + [2 * math.pi, -2 * math.pi, 0, 0]
+    got = dfki_pfl_torque(M, b, turned, 44.0, 9.0, 0.0, 500.0, c)
+    np.testing.assert_allclose(got, dfki_pfl_torque(M, b, x, 44.0, 9.0, 0.0, 500.0, c), rtol=1e-9, atol=1e-7)
+    assert not np.allclose(pfl1_torque(M, b, turned, 44.0, 9.0, math.pi / 2), got)  # Sigma1 does not wrap
+
+
+def test_its_energy_term_adds_k3_dq2_times_the_energy_above_upright(terms):
+    x, M, b, c = terms
+    d11, d12, d21, d22 = M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1]
+    extra = dfki_pfl_torque(M, b, x, 44.0, 9.0, 0.5, 500.0, c) - dfki_pfl_torque(M, b, x, 44.0, 9.0, 0.0, 500.0, c)
+    e_err = analytic.total_energy(c, x) - analytic.upright_energy(c)
+    np.testing.assert_allclose(extra, (d21 - d22 * d11 / d12) * 0.5 * x[:, 3] * e_err, rtol=1e-9, atol=1e-9)
+
+
+def test_the_kick_at_rest_and_only_there(terms):
+    _, _, _, c = terms
+    rest = np.array([[-math.pi / 2, 0.0, 0.0, 0.0], [-math.pi / 2 + 0.005, -1.0, -2.0, -3.0],  # DFKI's test: no abs
+                     [-math.pi / 2 - 0.005, 0.0, 0.0, 0.0], [-math.pi / 2, 0.02, 0.0, 0.0]])
+    M, b = analytic.mass_matrix(c, rest), analytic.bias(c, rest)
+    tau = dfki_pfl_torque(M, b, rest, 44.0, 9.0, 0.0, 500.0, c)
+    assert tau[:2].tolist() == [500.0, 500.0] and 500.0 not in tau[2:].tolist()
+    run = sm.simulate("dfki_pfl", x0=(-math.pi / 2, 0, 0, 0), duration=0.01, torque_limit=6.0)
+    assert run.tau[0] == 6.0  # the kick, clipped by the run's limit as DFKI clips it by the motor's
+
+
+@pytest.mark.slow
+def test_it_swings_up_alike_on_every_engine():
+    runs = {engine: sm.simulate("dfki_pfl", duration=6.0, engine=engine) for engine in ("mujoco", "analytic", "mjx")}
+    assert all(r.captured for r in runs.values())
+    assert len({float(r.verdict.t_capture) for r in runs.values()}) == 1
+    np.testing.assert_allclose(runs["analytic"].x, runs["mujoco"].x, atol=1e-8)
+    np.testing.assert_allclose(runs["mjx"].x, runs["mujoco"].x, atol=1e-8)
