@@ -1,6 +1,6 @@
 """DFKI's non-collocated PFL (`dfki_pfl`, spong_mj.control.dfki; issue 3/5, item 1): Sigma1's torque where
 neither its wrapping nor its kick acts, the wrap after a full turn of q1, the kick at rest, its energy term, and
-the same run on every engine."""
+the same run on MuJoCo C and JAX."""
 
 import math
 
@@ -57,10 +57,10 @@ def test_the_kick_at_rest_and_only_there(terms):
     assert run.tau[0] == 6.0  # the kick, clipped by the run's limit as DFKI clips it by the motor's
 
 
-@pytest.mark.slow
-def test_it_swings_up_alike_on_every_engine():
-    runs = {engine: sm.simulate("dfki_pfl", duration=6.0, engine=engine) for engine in ("mujoco", "analytic", "mjx")}
+def test_it_swings_up_alike_on_mujoco_c_and_jax():
+    """MuJoCo C (the law traced into its C loop) and JAX (the analytic engine; MJX runs the same jitted law on
+    other terms, which tests/engines check) give the same run: the capture at 1.803 s."""
+    runs = {engine: sm.simulate("dfki_pfl", duration=6.0, engine=engine) for engine in ("mujoco", "analytic")}
     assert all(r.captured for r in runs.values())
-    assert len({float(r.verdict.t_capture) for r in runs.values()}) == 1
+    assert {float(r.verdict.t_capture) for r in runs.values()} == {1.803}
     np.testing.assert_allclose(runs["analytic"].x, runs["mujoco"].x, atol=1e-8)
-    np.testing.assert_allclose(runs["mjx"].x, runs["mujoco"].x, atol=1e-8)

@@ -40,23 +40,21 @@ def test_the_digest_holds_the_supervisor_and_the_default_keeps_the_cards_written
 
 @pytest.mark.slow
 def test_the_cards_run_and_record_the_supervisor_asked_for(tmp_path, command):
-    """The same Sigma1 (44, 9) setting at 500 N m on the leaderboard profile: the profile's switch (15, not latched)
-    and the package's latched 30 give other criteria, and each card records its supervisor."""
-    common = ["--controller", "pfl1", "--kp", "44", "--kd", "9", "--torque-limit", "500", "--profile", "leaderboard",
-              "--criteria", "delay", "--json"]
-    runs = {}
-    for name, extra in (("profile", []), ("latched30", ["--capture", "30", "--release", "inf"])):
-        proc = command("score", *common, *extra, "--out", tmp_path / name, cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
-        runs[name] = json.loads(proc.stdout)[0]
-    assert runs["profile"]["run"]["supervisor"] == {
+    """The same Sigma1 (44, 9) setting at 500 N m on the leaderboard profile: the profile's switch (15, not latched;
+    the command) and the package's latched 30 (from Python) give other criteria, and each card records its
+    supervisor."""
+    proc = command("score", "--controller", "pfl1", "--kp", "44", "--kd", "9", "--torque-limit", "500", "--profile",
+                   "leaderboard", "--criteria", "delay", "--json", "--out", tmp_path, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    card = json.loads(proc.stdout)[0]
+    assert card["run"]["supervisor"] == {
         "kind": "lyapunov", "level": 15.0, "release": 15.0,
         "describe": "lyapunov: capture when x~'Sx~ < 15; released when x~'Sx~ > 15"}
-    assert runs["latched30"]["run"]["supervisor"]["release"] is None
-    assert runs["profile"]["criteria"]["delay"] != runs["latched30"]["criteria"]["delay"]
-    assert runs["profile"]["run"]["config_sha256"] != runs["latched30"]["run"]["config_sha256"]
-    api = sm.score("pfl1", kp=44.0, kd=9.0, torque_limit=500.0, profile="leaderboard", criteria=["delay"])
-    assert api.criteria == runs["profile"]["criteria"] and api.run["supervisor"] == runs["profile"]["run"]["supervisor"]
+    latched = sm.score("pfl1", kp=44.0, kd=9.0, torque_limit=500.0, profile="leaderboard", criteria=["delay"],
+                       capture="30", release=math.inf)
+    assert latched.run["supervisor"]["release"] is None and latched.run["supervisor"]["level"] == 30.0
+    assert latched.criteria["delay"] != card["criteria"]["delay"]  # 14.3 % of the levels against 9.5 %
+    assert latched.run["config_sha256"] != card["run"]["config_sha256"]
 
 
 @pytest.mark.slow
