@@ -7,7 +7,7 @@
 #                                                 models in $BASE, e.g. `mkdir _base && git archive COMMIT src
 #                                                 models | tar -x -C _base`, untracked)
 # Stages (the script each replaced in brackets; README's sections quote their figures):
-#   quick          the two below, which need no BASE: large, accelerators (not run yet; estimated 6-8 minutes)
+#   quick          the two below, which need no BASE: large, accelerators (accelerators alone: 4.8 min on one H200)
 #   large          --preset large on both engines, cross-checked (gpu_session.sh sweep)
 #   accelerators   bench/accelerators.py --gpu: each GPU accelerator on and off, alternating (ROUNDS, default 3)
 #   throughput     bench/sweep_throughput.py --gpu (gpu_session.sh bench; VARIANTS, BATCHES)
