@@ -218,3 +218,14 @@ def test_a_declaration_names_only_keywords_of_its_function_and_checks_values_in_
     with pytest.raises(InputError, match=r"^study: grid must be a whole number >= 2, got 1$") as info:
         study(grid=1)
     assert info.value.flagged() == "--grid must be a whole number >= 2, got 1"
+
+
+def test_render_s_video_flags_are_render_s_declaration():
+    from spong_mj.cli.render import build_parser
+    from spong_mj.core.options import declared, describe_default
+
+    actions = {max(a.option_strings, key=len): a for a in build_parser()._actions if a.option_strings}
+    for name, spec, default in declared(sm.render):
+        action = actions["--" + name]
+        assert action.help.startswith(spec.help) and f"(default {describe_default(spec, default)})" in action.help, name
+    assert actions["--fps"].default is None  # not given: a PNG refuses a given --fps

@@ -29,11 +29,9 @@ from spong_mj.cli import (
     check_run_memory,
     controller_from_args,
     load_model_from_args,
-    nonnegative_float,
-    positive_float,
-    positive_int,
     progress_bar,
 )
+from spong_mj.cli.options import add_declared
 from spong_mj.cli.parsing import parse_state
 from spong_mj.core.errors import InputError
 from spong_mj.viz.video import (
@@ -241,12 +239,10 @@ def build_parser() -> Parser:
     add_run_args(p, duration=DEFAULT_DURATION)
     add_model_args(p)
     p.set_defaults(duration=None)  # replays default to the whole recorded run
-    v = p.add_argument_group("video")
-    v.add_argument("--start", type=nonnegative_float, default=0.0, help="time of the first frame [s] (default 0)")
-    v.add_argument("--width", type=positive_int, default=640, help="pixels, per panel (default 640)")
-    v.add_argument("--height", type=positive_int, default=480, help="pixels (default 480)")
-    v.add_argument("--fps", type=positive_float, default=None, help=f"frames per second of video (default {DEFAULT_FPS:g})")
-    v.add_argument("--camera", default="side", help="a camera of the model: side (default), or close (the upper half)")
+    v = p.add_argument_group("video")  # as spong_mj.render declares them
+    add_declared(v, render, only=("start", "width", "height"), defaults=True)
+    add_declared(v, render, only=("fps",))  # None: not given (a PNG refuses it), DEFAULT_FPS
+    add_declared(v, render, only=("camera",), defaults=True)
     v.add_argument("--out", metavar="FILE", help="FILE.mp4, FILE.gif, or FILE.png (one frame, at --start);"
                                                  " default runs/<controller or input name>.mp4")
     v.add_argument("--gif", action="store_true", help="also write the video as GIF, beside --out")

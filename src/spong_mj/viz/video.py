@@ -30,6 +30,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
+from spong_mj.core.options import Option, declare
 
 if TYPE_CHECKING:
     import mujoco
@@ -303,6 +304,13 @@ def write(paths: Sequence[Path], frames: Iterator[np.ndarray], shape: tuple[int,
 # --- the public function ---------------------------------------------------------------------------
 
 
+@declare(
+    start=Option("time of the first frame", unit="s", minimum=0),
+    width=Option("pixels, per panel", kind="whole", minimum=1),
+    height=Option("pixels", kind="whole", minimum=1),
+    fps=Option("frames per second of video", minimum=0, strict=True, default_text=f"{DEFAULT_FPS:g}"),
+    camera=Option("a camera of the model: side, or close (the upper half)", kind="text"),
+)
 def render(runs: Trajectory | Run | Sequence[Trajectory | Run], *, out: str | Path | Sequence[str | Path] | None = None,
            width: int = 640, height: int = 480, fps: float = DEFAULT_FPS, camera: str = "side", start: float = 0.0,
            duration: float | None = None, model: AcrobotModel | None = None,
