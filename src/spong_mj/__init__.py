@@ -23,7 +23,8 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - gain tuning: `tune(controller, objective="capture_rate", torque_limit=..., max_evaluations=...)`
   -> TuneResult (CMA-ES, a population per batch, IPOP restarts, resumable `out=` folder);
   `tune_config`, `TuneConfig`, `random_search` (the baseline at equal evaluations);
-- videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`;
+- videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`; the paper's figures:
+  `paper_figures(out=..., only=...)` -> the PNGs written;
 - settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`; `use_compile_cache()`
   (JAX's persistent compilation cache, as the commands and `gain_map` turn it on).
 """
@@ -42,7 +43,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.model.mjcf", name) for name in ("load_model", "AcrobotModel")},
     **{name: ("spong_mj.model.params", name) for name in ("AcrobotParams", "PAPER_TABLE1", "PARAM_DOCS")},
     **{name: ("spong_mj.control.laws", name) for name in (
-        "Law", "Gain", "Option", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "BUILTIN_LAWS", "resolve_law",
+        "Law", "Gain", "Option", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "DFKI_PFL", "BUILTIN_LAWS", "resolve_law",
         "pfl1_torque", "collocated_torque", "energy_torque", "lqr_torque", "q2_reference", "lyapunov_value")},
     "namespace": ("spong_mj.core.namespace", "namespace"),
     **{name: ("spong_mj.control.supervisor", name) for name in ("ControllerConfig", "Capture")},
@@ -66,6 +67,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.studies.tuning.config", name) for name in ("tune_config", "TuneConfig")},
     **{name: ("spong_mj.studies.validation", name) for name in ("validation_report", "ValidationReport")},
     **{name: ("spong_mj.viz.video", name) for name in ("render", "use_offscreen_gl")},
+    "paper_figures": ("spong_mj.viz.paper_figures", "paper_figures"),
     "InputError": ("spong_mj.core.errors", "InputError"),
     "use_compile_cache": ("spong_mj.core.caches", "use_compile_cache"),
 }

@@ -12,52 +12,32 @@ compare_*.npz, go beside the figure).  Single closed loops run on MuJoCo C (RK4,
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from typing import Sequence
 
-from spong_mj.cli import Parser, add_compile_cache_args, model_file, progress_bar, run, use_compile_cache
+from spong_mj.cli import Parser, add_compile_cache_args, progress_bar, run, use_compile_cache
+from spong_mj.cli.options import add_declared
 from spong_mj.cli.parsing import parse_names
-from spong_mj.core.errors import InputError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from spong_mj.viz.paper_figures import FIGURES
+    from spong_mj.viz.paper_figures import FIGURES, paper_figures
 
     parser = Parser(prog="python -m spong_mj.figures", description=__doc__.split("\n\n")[0].split(": ", 1)[1])
     parser.add_argument("--out", default="runs/figures", metavar="DIR",
                         help="output folder (default runs/figures/; `make figures` writes the committed renders/)")
-    parser.add_argument("--only", metavar="NAMES", help=f"comma-separated subset of {', '.join(FIGURES)}")
-    parser.add_argument("--model", type=model_file, metavar="PATH", help="MJCF file (default: models/acrobot.xml)")
+    add_declared(parser, paper_figures, only=("only", "model"), defaults=True)  # as spong_mj.paper_figures declares
     add_compile_cache_args(parser)
     args = parser.parse_args(argv)
     use_compile_cache(not args.no_compile_cache)
-    names = list(FIGURES) if args.only is None else list(parse_names(args.only, "--only", FIGURES, "figure"))
-    out = Path(args.out)
-    if out.suffix.lower() in (".png", ".pdf", ".svg", ".jpg", ".jpeg") and not out.is_dir():
-        raise InputError(f"--out {out} looks like an image file: --out is the folder the figures are written into"
-                         " (each as NAME.png)")
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    from spong_mj.model.mjcf import load_model
-
-    model = load_model(args.model)  # a broken model refused before the folder is made
+    names = None if args.only is None else parse_names(args.only, "--only", FIGURES, "figure")
+    progress, close = map_bars()  # the comparison's three gain maps, each with its progress bar
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create output folder {out}: {exc.strerror}") from None
-    for name in names:
-        if name == "compare":  # three gain maps, each with its progress bar
-            sys.stderr.write("compare: three gain maps (set-up and compile before each map's progress bar) ...\n")
-            progress, close = map_bars()
-            try:
-                written = FIGURES[name](model, out, progress=progress)
-            finally:
-                close()
-        else:
-            written = FIGURES[name](model, out)
-        for path in written if isinstance(written, list) else [written]:
-            print(f"wrote {path}")
+        written = paper_figures(out=args.out, only=names, model=args.model, progress=progress,
+                                log=lambda text: print(text, file=sys.stderr, flush=True))
+    finally:
+        close()
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 

@@ -18,10 +18,11 @@ import matplotlib
 import numpy as np
 
 from spong_mj.control.supervisor import ControllerConfig
+from spong_mj.core.options import Option, declare
 from spong_mj.engines.rollout import Trajectory, simulate
 from spong_mj.model import analytic
 from spong_mj.model.mjcf import AcrobotModel
-from spong_mj.model.params import Lumped
+from spong_mj.model.params import MODEL_OPTION, Lumped
 from spong_mj.viz.plots import (
     NOT_CAPTURED,
     Figure,
@@ -332,3 +333,42 @@ FIGURES: dict[str, Callable[[AcrobotModel, Path], object]] = {
     "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig3_4_orbits": fig3_4_orbits, "fig5": fig5, "fig6_fig7": fig6_fig7,
     "energy": fig_energy_shaping, "compare": fig_compare,
 }
+
+
+@declare(model=MODEL_OPTION,
+         only=Option("a subset of the figures, comma-separated", kind="names", choices=tuple(FIGURES), noun="figure",
+                     metavar="NAMES", optional=True, default_text="all: " + ",".join(FIGURES)))
+def paper_figures(*, out: str | Path = "runs/figures", only: Sequence[str] | None = None, model=None,
+                  progress: Callable[[str, int, int], None] | None = None,
+                  log: Callable[[str], None] | None = None) -> list[Path]:
+    """The paper's Figs. 2-7, the energy-shaping swing-up and the comparison of the laws as PNGs in the folder
+    `out`, as `python -m spong_mj.figures` draws them (in float64, under jax.enable_x64, the global flag unchanged).
+    only: their names (FIGURES; default all, in its order); model: an AcrobotModel or an MJCF path (default: the
+    packaged model); progress(law, cells_done, n_cells): the comparison's gain maps; log(text): a line before
+    them.  Returns the files written."""
+    import jax
+
+    from spong_mj.core.errors import InputError
+    from spong_mj.model.mjcf import load_model
+
+    names = list(FIGURES) if only is None else [only] if isinstance(only, str) else list(only)
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown or not names:
+        raise InputError(f"only {unknown[0] if unknown else names!r}: allowed {', '.join(FIGURES)}", options=("only",))
+    out = Path(out)
+    if out.suffix.lower() in (".png", ".pdf", ".svg", ".jpg", ".jpeg") and not out.is_dir():
+        raise InputError(f"out {out} looks like an image file: out is the folder the figures are written into"
+                         " (each as NAME.png)", options=("out", "out"))
+    model = model if isinstance(model, AcrobotModel) else load_model(model)  # refused before the folder is made
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create output folder {out}: {exc.strerror}") from None
+    written: list[Path] = []
+    with jax.enable_x64(True):
+        for name in names:
+            if name == "compare" and log:
+                log("compare: three gain maps (set-up and compile before each map's progress bar) ...")
+            files = FIGURES[name](model, out, progress=progress) if name == "compare" else FIGURES[name](model, out)
+            written += files if isinstance(files, list) else [files]
+    return written
