@@ -53,3 +53,19 @@ def test_comparison_figure(model, tmp_path):
     assert img.std() > 10
     for law in ("pfl1", "pfl2", "energy"):
         assert (tmp_path / f"compare_{law}.npz").exists()
+
+
+def test_paper_figures_from_python_writes_what_is_asked_and_refuses_in_one_line(tmp_path):
+    import jax
+
+    import spong_mj as sm
+
+    x64 = jax.config.jax_enable_x64
+    written = sm.paper_figures(out=tmp_path / "figs", only=["fig2"])
+    assert [p.name for p in written] == ["fig2_zero_dynamics.png"] and written[0].stat().st_size > 10_000
+    assert jax.config.jax_enable_x64 == x64  # the global flag unchanged
+    with pytest.raises(sm.InputError, match=r"^only 'fig9': allowed fig2, fig3"):
+        sm.paper_figures(out=tmp_path, only=["fig9"])
+    with pytest.raises(sm.InputError, match="looks like an image file") as info:
+        sm.paper_figures(out=tmp_path / "f.png")
+    assert info.value.flagged().startswith(f"--out {tmp_path / 'f.png'} looks like an image file: --out is the folder")
