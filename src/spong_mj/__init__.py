@@ -43,7 +43,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.model.mjcf", name) for name in ("load_model", "AcrobotModel")},
     **{name: ("spong_mj.model.params", name) for name in ("AcrobotParams", "PAPER_TABLE1", "PARAM_DOCS")},
     **{name: ("spong_mj.control.laws", name) for name in (
-        "Law", "Gain", "Option", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "DFKI_PFL", "BUILTIN_LAWS", "resolve_law",
+        "Law", "Gain", "Option", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "DFKI_PFL", "DFKI_ENERGY", "BUILTIN_LAWS", "resolve_law",
         "pfl1_torque", "collocated_torque", "energy_torque", "lqr_torque", "q2_reference", "lyapunov_value")},
     "namespace": ("spong_mj.core.namespace", "namespace"),
     **{name: ("spong_mj.control.supervisor", name) for name in ("ControllerConfig", "Capture")},

@@ -64,3 +64,20 @@ def test_it_swings_up_alike_on_mujoco_c_and_jax():
     assert all(r.captured for r in runs.values())
     assert {float(r.verdict.t_capture) for r in runs.values()} == {1.803}
     np.testing.assert_allclose(runs["analytic"].x, runs["mujoco"].x, atol=1e-8)
+
+
+def test_xin_s_torque_makes_his_lyapunov_function_fall_as_kv_dq2_squared(terms):
+    """Xin's law is the torque for which V = (E - E_top)^2 / 2 + kd dq2^2 / 2 + kp q2^2 / 2 has dV/dt = -kv dq2^2:
+    (E - E_top) tau + kd q2'' + kp q2 = -kv dq2, with q2'' from eqs. (1)-(2) under that torque."""
+    from spong_mj.control.dfki import dfki_energy_torque
+
+    x, M, b, c = terms
+    kp, kd, kv = 61.2, 35.8, 66.3
+    tau = dfki_energy_torque(M, b, x, kp, kd, kv, c)
+    qdd = analytic.accelerations(M, b, tau)
+    e_err = analytic.total_energy(c, x) - analytic.upright_energy(c)
+    q2 = (x[:, 1] + math.pi) % (2 * math.pi) - math.pi
+    residual = e_err * tau + kd * qdd[:, 1] + kp * q2 + kv * x[:, 3]
+    np.testing.assert_allclose(residual, 0.0, atol=1e-8 * (1 + np.abs(e_err * tau)).max())
+    run = sm.simulate("dfki_energy", duration=0.5, torque_limit=25.0, engine="analytic")
+    assert run.meta["controller"]["law"] == "dfki_energy" and np.abs(run.tau).max() <= 25.0

@@ -229,7 +229,8 @@ def disturbances_from_args(args):
 
 
 CONTROLLER_HELP = ("pfl1: Sigma1 (non-collocated PFL); pfl2: Sigma2 (collocated PFL); energy: energy shaping;"
-                   " lqr: balance only; dfki_pfl: DFKI's non-collocated PFL (the leaderboard's); or a law of your own"
+                   " lqr: balance only; dfki_pfl: DFKI's non-collocated PFL (the leaderboard's); dfki_energy: Xin's energy"
+                   " controller (DFKI's); or a law of your own"
                    " as an import path MODULE:NAME (default pfl1)")
 
 

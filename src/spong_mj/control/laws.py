@@ -39,7 +39,7 @@ import os
 import traceback
 from typing import Any, Callable, Mapping, NamedTuple
 
-from spong_mj.control.dfki import dfki_pfl_torque
+from spong_mj.control.dfki import dfki_energy_torque, dfki_pfl_torque
 from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
@@ -273,7 +273,8 @@ def _sigma1_requires(params: AcrobotParams) -> str | None:
 
 
 # Documented defaults: each swings up from x0 = (-pi/2 + 0.1, 0, 0, 0) and balances with the default
-# capture region x~'Sx~ < 30 (tests/control/test_controllers.py, README "Controllers").
+# capture region x~'Sx~ < 30 (tests/control/test_controllers.py, docs/controllers.md); DFKI's laws' defaults are
+# DFKI's (dfki_energy's is not captured so: docs/controllers.md).
 PFL1 = Law(
     name="pfl1", title="Sigma1 (non-collocated PFL)",
     torque=lambda M, b, x, g, nominal: pfl1_torque(M, b, x, g.kp, g.kd, g.q1_des),
@@ -308,7 +309,14 @@ DFKI_PFL = Law(
     settings=(Gain("kick", 500.0, "DFKI PFL: the torque at rest near hanging (its torque limit) [N m]"),),
     requires=_sigma1_requires, doc="DFKI's non-collocated PFL (spong_mj.control.dfki): q1 wrapped, the kick at rest",
 )
-BUILTIN_LAWS: dict[str, Law] = {law.name: law for law in (PFL1, PFL2, ENERGY, LQR, DFKI_PFL)}
+DFKI_ENERGY = Law(
+    name="dfki_energy", title="Xin's energy controller (DFKI's)",
+    torque=lambda M, b, x, g, nominal: dfki_energy_torque(M, b, x, g.kp, g.kd, g.kv, nominal.lumped),
+    gains=(Gain("kp", 61.2, "Xin: q2 gain [1/s^2]"), Gain("kd", 35.8, "Xin: energy-term gain"),
+           Gain("kv", 66.3, "Xin: dq2 gain [1/s]")),
+    doc="Xin's energy controller as DFKI's EnergyController (spong_mj.control.dfki)",
+)
+BUILTIN_LAWS: dict[str, Law] = {law.name: law for law in (PFL1, PFL2, ENERGY, LQR, DFKI_PFL, DFKI_ENERGY)}
 LAWS = tuple(BUILTIN_LAWS)
 
 
