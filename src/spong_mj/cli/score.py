@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         score_cards,
     )
 
-    criteria = CRITERIA if args.criteria is None else parse_names(args.criteria, "--criteria", CRITERIA, "criterion")
+    criteria = None if args.criteria is None else parse_names(args.criteria, "--criteria", CRITERIA, "criterion")
     if args.controller is not None:
         from spong_mj.control.laws import resolve_law
         from spong_mj.control.supervisor import ControllerConfig

@@ -163,10 +163,3 @@ def option_spec(source, name: str) -> Option:
         if keyword == name:
             return spec
     raise TypeError(f"{getattr(source, '__qualname__', source)} declares no option {name!r}")
-
-
-
-def redeclare(source, name: str, default: Any, **changes) -> Any:
-    """A dataclass field declaring `source`'s option `name` again (its Option with `changes`, e.g. a group): one
-    declaration, used by two capabilities."""
-    return option(default, **{**dataclasses.asdict(option_spec(source, name)), **changes})

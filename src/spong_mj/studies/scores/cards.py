@@ -216,7 +216,7 @@ def card_digest(law: Any, gains: dict, *, profile: str = "spong", criteria: Sequ
            "profile": profile, "criteria": list(check_criteria(criteria)), "engine": engine, "dtype": dtype,
            "seed": int(seed), "torque_limit": None if torque_limit is None else float(torque_limit),
            "physics_sha256": model.physics_sha256}
-    supervisor = card_supervisor(profile, config.capture, capture, release) if config.switch else config.capture
+    supervisor = card_supervisor(profile, config.capture, capture, release, switch=config.switch)
     if supervisor != Capture():
         key["supervisor"] = supervisor_record(supervisor)
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()

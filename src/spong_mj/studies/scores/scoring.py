@@ -58,8 +58,8 @@ def default_compile_threads(platform: str, n_groups: int) -> int:
 
 
 def card_supervisor(profile: str, own: Capture, capture: "str | Capture | None" = None,
-                    release: float | None = None) -> Capture:
-    """The supervisor a card runs.  Its capture: `capture` (RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture),
+                    release: float | None = None, *, switch: bool = True) -> Capture:
+    """The supervisor a card runs (a config with no switch to the LQR: its own capture, unused).  Its capture: `capture` (RHO, 'lyapunov:RHO', 'box:ANGLE,RATE' or a Capture),
     else the config's own where it is not the default Capture(), else the profile's level
     (`leaderboard.SUPERVISORS`: 15 on the leaderboard profile, 30 on spong's).  Its release: `release`, else
     the given capture's or config's where finite, else the profile's rule: at the capture level on the
@@ -67,6 +67,8 @@ def card_supervisor(profile: str, own: Capture, capture: "str | Capture | None" 
     spong's (latched)."""
     import math
 
+    if not switch:
+        return own
     level, latched = leaderboard.SUPERVISORS[profile]
     if capture is not None:
         chosen = Capture.parse(capture) if isinstance(capture, str) else capture
@@ -145,7 +147,7 @@ class Scorer:
         base = config if isinstance(config, ControllerConfig) else ControllerConfig(config)
         check_swing_up(base.law)
         check_law_for(base.law, (engine,), options=dict(base.options))
-        supervisor = card_supervisor(profile, base.capture, capture, release) if base.switch else base.capture
+        supervisor = card_supervisor(profile, base.capture, capture, release, switch=base.switch)
         self.config = base.replace(feedback="zoh", torque_limit=self.torque_limit, capture=supervisor)
         self.names = tuple(names)
         for k in self.names:
