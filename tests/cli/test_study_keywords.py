@@ -229,3 +229,16 @@ def test_render_s_video_flags_are_render_s_declaration():
         action = actions["--" + name]
         assert action.help.startswith(spec.help) and f"(default {describe_default(spec, default)})" in action.help, name
     assert actions["--fps"].default is None  # not given: a PNG refuses a given --fps
+
+
+def test_tune_s_score_flags_are_the_scores_declarations():
+    """tune's --profile and --criteria say what score's say (TuneConfig takes Scorer's declarations)."""
+    from spong_mj.cli import tune
+    from spong_mj.core.options import option_spec
+
+    helps = {max(a.option_strings, key=len): a for a in _parser(tune.main)._actions if a.option_strings}
+    for name in ("profile", "criteria"):
+        spec = option_spec(Scorer, name)
+        assert helps["--" + name].help.startswith(spec.help) and helps["--" + name].choices == (
+            spec.choices if spec.kind == "choice" else None), name
+    assert "(default spong)" in helps["--profile"].help and "(default all: model," in helps["--criteria"].help

@@ -12,17 +12,16 @@ from typing import Any, Mapping
 import numpy as np
 
 from spong_mj.control.laws import Law, describe_parameters, law_spec, resolve_law
-from spong_mj.control.leaderboard import PROFILES
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, RELEASE_OPTION, Capture, ControllerConfig
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import check_memory
-from spong_mj.core.options import check_declared, declared, option
+from spong_mj.core.options import check_declared, declared, option, option_spec
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.maps.config import DEFAULT_X0, DTYPES, sweep_config
 from spong_mj.maps.gain_map import BYTES_PER_CELL
 from spong_mj.studies.robustness import DEFAULT_VARY, DURATIONS
-from spong_mj.studies.scores.scoring import CRITERIA
+from spong_mj.studies.scores.scoring import Scorer
 
 OBJECTIVES = {
     "capture_rate": "share of the plant set captured (maximised)",
@@ -162,11 +161,11 @@ class TuneConfig:
     patience: int = option(20, kind="whole", minimum=1, group=OPTIMIZER,
                            help="generations without improvement that end a restart (default 20)")
     seed: int = option(0, kind="whole", minimum=0, group=OPTIMIZER, help="seed of the optimizer and of the scores' noise and pulse draws (default 0)")
-    profile: str = option("spong", kind="choice", choices=tuple(sorted(PROFILES)), group=CONSTRAINTS,
-                          help="settings profile of the scores: spong or leaderboard (default spong)")
-    criteria: tuple[str, ...] | None = option(
-        None, kind="names", choices=CRITERIA, noun="criterion", optional=True, metavar="A,B", group=CONSTRAINTS,
-        help="the robustness score's criteria (default all: " + ", ".join(CRITERIA) + ")")
+    # the scores' own declarations (Scorer's), shown with their defaults
+    profile: str = option("spong", **{**dataclasses.asdict(option_spec(Scorer, "profile")), "group": CONSTRAINTS,
+                                      "default_text": "spong"})
+    criteria: tuple[str, ...] | None = option(None, **{**dataclasses.asdict(option_spec(Scorer, "criteria")),
+                                                       "group": CONSTRAINTS})
 
     def __post_init__(self) -> None:
         law = resolve_law(self.controller)
