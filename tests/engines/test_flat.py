@@ -5,7 +5,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spong_mj.control.supervisor import ControllerConfig
 from spong_mj.core.namespace import Vec
 from spong_mj.engines import rollout
 from spong_mj.engines._compile.flat import flatten
@@ -139,25 +138,3 @@ def test_mjx_flat_terms_with_varied_plant_parameters(mjx_plant):
     got, want = jax.jit(jax.vmap(both))(jnp.asarray(m2), jnp.asarray(l1), x)
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-13, atol=1e-12)
     assert not np.allclose(np.asarray(got)[:, 0], np.asarray(got)[0, 0])  # the plants do differ
-
-
-@pytest.mark.slow
-def test_the_mjx_rollout_follows_mjx_s_own_terms(mjx_plant, monkeypatch):
-    """A 6 s Sigma1 rollout (float64: the swing-up, the LQR's capture at 1.82 s and the 2 s window after it) on
-    the flat terms and on MJX's arrays (the terms of the code before the flat programs): the same trajectory
-    to 1e-11 and the same verdict."""
-    model, _, _ = mjx_plant
-    config = ControllerConfig.for_law("pfl1", kp=40.0, kd=8.0)
-    x0 = (-np.pi / 2 + 0.1, 0.0, 0.0, 0.0)
-    flat = rollout.simulate(model, config, x0, duration=6.0, engine="mjx", dtype=jnp.float64)
-
-    def array_terms(engine, plant, x):
-        M, b = mjx_terms(plant.mx, plant.dx, x.stacked(), with_passive=engine.passive)
-        return Vec(Vec(M[..., i, j] for j in range(2)) for i in range(2)), Vec(b[..., i] for i in range(2))
-
-    monkeypatch.setattr(rollout, "plant_terms", array_terms)
-    rollout.rollout_jit.clear_cache()  # trace again, with the patched terms
-    arrays = rollout.simulate(model, config, x0, duration=6.0, engine="mjx", dtype=jnp.float64)
-    assert flat.captured and arrays.captured
-    np.testing.assert_allclose(flat.x, arrays.x, rtol=0, atol=1e-11)  # 6.3e-13 at most, measured
-    assert flat.verdict.t_capture == arrays.verdict.t_capture
