@@ -66,6 +66,26 @@ def test_costs_and_performance_score_are_the_leaderboards(model, spong_settings)
     assert online.performance[0] == pytest.approx(score, rel=1e-9) and 0.2 < score < 0.9
 
 
+def test_costs_over_both_joints_are_the_leaderboards_and_an_elbow_alone_is_the_same_to_the_bit():
+    """The general definitions (a double pendulum's two motors): energy, torque cost and smoothness sum over
+    both joints, as DFKI's code does; with the shoulder's torque zero they are the acrobot's, bit for bit."""
+    rng = np.random.default_rng(3)
+    n, dt, l1, l2 = 400, 0.002, 1.0, 2.0
+    t = np.arange(n + 1) * dt
+    x = np.stack([np.pi / 2 - 0.1 * np.cos(3 * t), 0.2 * np.sin(5 * t), 0.3 * np.sin(3 * t), np.cos(5 * t)], -1)
+    u = rng.normal(0.0, 2.0, (n + 1, 2))
+    spec = leaderboard.CostSpec(n_samples=n, dt=dt, l1=l1, l2=l2, height=0.9 * (l1 + l2))
+    got = leaderboard.costs_of_trajectory(x, u, spec)._asdict()
+    want = leaderboard_costs(t[:n], x[:n] + np.array([math.pi / 2, 0, 0, 0]), u[:n], l1, l2)
+    for k in ("energy", "tau_cost", "tau_smoothness", "velocity_cost"):
+        assert got[k] == pytest.approx(want[k], rel=1e-12), k
+    elbow = leaderboard.costs_of_trajectory(x, u[:, 1], spec)._asdict()
+    assert elbow["energy"] < got["energy"] and elbow["tau_smoothness"] < got["tau_smoothness"]  # the shoulder counts
+    u[:, 0] = 0.0
+    both = leaderboard.costs_of_trajectory(x, u, spec)._asdict()
+    assert all(np.asarray(both[k]).tobytes() == np.asarray(elbow[k]).tobytes() for k in elbow), "elbow alone"
+
+
 def test_the_profiles_scale_by_dynamic_similarity(model, spong_settings):
     lb = leaderboard.settings("leaderboard", model.params.as_dict(), (0, 0, 0, 0))
     assert (lb.dt, lb.duration, lb.torque_limit, lb.normalize) == (0.002, 10.0, 6.0, leaderboard.NORMALIZE)

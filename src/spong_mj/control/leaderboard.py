@@ -123,12 +123,12 @@ class CostSpec(NamedTuple):
 
 class CostTally(NamedTuple):
     q_prev: object  # (q1, q2) of the previous sample
-    tau_prev: object
+    tau_prev: tuple  # the previous sample's torque of each actuated joint (`actuated`)
     energy: object
     tau_cost: object
     velocity_cost: object
-    d_sum: object  # sum and sum of squares of the torque increments
-    d_sq: object
+    d_sum: tuple  # per actuated joint: sum and sum of squares of the torque increments
+    d_sq: tuple
     k_down: object  # latest sample in 1..N-2 below the line (0: none)
     up_last: object  # above the line at sample N - 2
     final_ok: object  # the state at sample N (t_final) within FINAL_BOX
@@ -150,31 +150,51 @@ def tip_height(x, l1: float, l2: float):
     return l1 * xp.sin(x[..., 0]) + l2 * xp.sin(x[..., 0] + x[..., 1])
 
 
-def start_costs(x0) -> CostTally:
+def actuated(tau) -> tuple:
+    """The joints a sample's torque acts on: an elbow torque alone (the acrobot: (1,)) or a pair (shoulder,
+    elbow) of a double pendulum's two motors ((0, 1); the leaderboard's formulas sum over both)."""
+    return (0, 1) if isinstance(tau, tuple) else (1,)
+
+
+def start_costs(x0, joints: tuple = (1,)) -> CostTally:
+    """The empty tally of a run from x0 whose torques act on `joints` (see `actuated`)."""
     xp = namespace(x0)
     zero = 0.0 * x0[..., 0]
-    return CostTally(q_prev=(x0[..., 0], x0[..., 1]), tau_prev=zero, energy=zero, tau_cost=zero, velocity_cost=zero,
-                     d_sum=zero, d_sq=zero, k_down=zero.astype(xp.int32), up_last=zero > 0, final_ok=zero > 0)
+    zeros = tuple(zero for _ in joints)
+    return CostTally(q_prev=(x0[..., 0], x0[..., 1]), tau_prev=zeros, energy=zero, tau_cost=zero, velocity_cost=zero,
+                     d_sum=zeros, d_sq=zeros, k_down=zero.astype(xp.int32), up_last=zero > 0, final_ok=zero > 0)
+
+
+def _total(terms):
+    """terms[0] + terms[1] + ..., the first as it is (one joint: its own value, bit for bit)."""
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
 
 
 def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
-    """Fold sample k (true state x, applied elbow torque tau) into the costs."""
-    xp = namespace(x, tau)
+    """Fold sample k (true state x, applied torque tau: the elbow's, or (shoulder, elbow)) into the costs."""
+    taus = tau if isinstance(tau, tuple) else (tau,)
+    joints = actuated(tau)
+    xp = namespace(x, *taus)
     n = spec.n_samples
     inner, later = k <= n - 2, (k >= 1) & (k <= n - 1)
     speed = x[..., 2] ** 2 + x[..., 3] ** 2
-    d = tau - c.tau_prev
+    d = tuple(t - p for t, p in zip(taus, c.tau_prev))
     up = tip_height(x, spec.l1, spec.l2) > spec.height
     e = upright_error(x)
     in_box = ((xp.abs(e[..., 0]) < FINAL_BOX[0]) & (xp.abs(e[..., 1]) < FINAL_BOX[1])
               & (xp.abs(e[..., 2]) < FINAL_BOX[2]) & (xp.abs(e[..., 3]) < FINAL_BOX[3]))
-    zero = 0.0 * tau
+    zero = 0.0 * taus[0]
+    work = _total([xp.abs((x[..., j] - c.q_prev[j]) * p) for j, p in zip(joints, c.tau_prev)])
     return CostTally(
-        q_prev=(x[..., 0], x[..., 1]), tau_prev=tau,
-        energy=c.energy + xp.where(later, xp.abs((x[..., 1] - c.q_prev[1]) * c.tau_prev), zero),
-        tau_cost=c.tau_cost + xp.where(inner, tau * tau * spec.dt, zero),
+        q_prev=(x[..., 0], x[..., 1]), tau_prev=taus,
+        energy=c.energy + xp.where(later, work, zero),
+        tau_cost=c.tau_cost + xp.where(inner, _total([t * t for t in taus]) * spec.dt, zero),
         velocity_cost=c.velocity_cost + xp.where(inner, speed * spec.dt, zero),
-        d_sum=c.d_sum + xp.where(later, d, zero), d_sq=c.d_sq + xp.where(later, d * d, zero),
+        d_sum=tuple(s + xp.where(later, dj, zero) for s, dj in zip(c.d_sum, d)),
+        d_sq=tuple(s + xp.where(later, dj * dj, zero) for s, dj in zip(c.d_sq, d)),
         k_down=xp.where((k >= 1) & inner & ~up, k, c.k_down).astype(xp.int32),
         up_last=xp.where(k == n - 2, up, c.up_last),
         final_ok=xp.where(k == n, in_box, c.final_ok),
@@ -182,10 +202,11 @@ def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
 
 
 def finish_costs(c: CostTally, spec: CostSpec) -> Costs:
+    """The costs of a finished tally; the smoothness is the sum over the actuated joints of the standard
+    deviation of their torque increments (DFKI's get_tau_smoothness)."""
     xp = namespace(c.energy)
     m = spec.n_samples - 1  # torque increments
-    mean = c.d_sum / m
-    smooth = xp.sqrt(xp.maximum(c.d_sq / m - mean * mean, 0.0))
+    smooth = _total([xp.sqrt(xp.maximum(sq / m - (s / m) * (s / m), 0.0)) for s, sq in zip(c.d_sum, c.d_sq)])
     finite = xp.isfinite(c.energy) & xp.isfinite(c.tau_cost) & xp.isfinite(c.velocity_cost)
     return Costs(swingup_time=(c.k_down + 1) * spec.dt, energy=c.energy, tau_cost=c.tau_cost, tau_smoothness=smooth,
                  velocity_cost=c.velocity_cost, height_success=c.up_last & finite, final_success=c.final_ok & finite)
@@ -199,8 +220,12 @@ def performance_score(costs: dict, normalize: dict) -> np.ndarray:
 
 
 def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
-    """The same costs from a stored run (x (n+1, 4), applied tau (n+1,), n = spec.n_samples steps)."""
-    tally = start_costs(np.asarray(x[0]))
+    """The same costs from a stored run (x (n+1, 4); applied tau (n+1,), the elbow's, or (n+1, 2), both
+    joints'; n = spec.n_samples steps)."""
+    tau = np.asarray(tau)
+    both = tau.ndim == 2
+    tally = start_costs(np.asarray(x[0]), (0, 1) if both else (1,))
     for k in range(len(x)):
-        tally = observe_costs(tally, spec, np.int32(k), np.asarray(x[k]), np.asarray(tau[k]))
+        sample = (tau[k, 0], tau[k, 1]) if both else tau[k]
+        tally = observe_costs(tally, spec, np.int32(k), np.asarray(x[k]), sample)
     return finish_costs(tally, spec)

@@ -69,7 +69,7 @@ def score_trajectory_csv(path: str | Path, *, l1: float = leaderboard.LEADERBOAR
     if np.any(tau[:, 0] != 0):
         raise InputError(f"{path}: a shoulder torque (tau_con1) is not zero: not an acrobot's run")
     spec = leaderboard.CostSpec(n_samples=len(t), dt=dt, l1=l1, l2=l2, height=leaderboard.HEIGHT * (l1 + l2))
-    costs = leaderboard.costs_of_trajectory(mujoco_to_paper(q, dq), tau[:, 1], spec)._asdict()
+    costs = leaderboard.costs_of_trajectory(mujoco_to_paper(q, dq), tau, spec)._asdict()
     score = float(leaderboard.performance_score(costs, leaderboard.NORMALIZE))
     return TrajectoryScore(swingup_success=bool(costs["height_success"]),
                            **{k: float(costs[k]) for k in leaderboard.COST_NAMES},
