@@ -9,6 +9,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -74,7 +75,7 @@ def test_sweep_verdicts_equal_simulate_cell_by_cell(tmp_path, capsys):
     for key in ("config", "params", "integrator", "feedback", "capture_rule", "success_rule", "dtype", "device",
                 "versions", "model_sha256", "git_revision", "timing"):
         assert key in meta
-    assert meta["integrator"] == "RK4" and meta["dtype"] == "float64" and meta["versions"]["mujoco"] == "3.17.0"
+    assert meta["integrator"] == "RK4" and meta["dtype"] == "float64" and meta["versions"]["mujoco"] == mujoco.__version__
     assert 0 < arrays["captured"].sum() < 16, "the tiny grid should straddle the success boundary"
     model = load_model()
     from spong_mj.control.metrics import SuccessRule

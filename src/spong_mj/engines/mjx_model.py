@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from spong_mj.core.errors import InputError
+from spong_mj.model._mujoco_versions import for_mjx
 from spong_mj.model.coords import paper_to_mujoco
 from spong_mj.model.mjcf import AcrobotModel
 
@@ -46,7 +47,7 @@ def put_mjx(model: AcrobotModel, dtype=None, strip: bool = True):
     import jax.numpy as jnp
 
     mjx = import_mjx()
-    mx = mjx.put_model(physics_only(model) if strip else model.mj, impl="jax", device=jax.local_devices()[0])
+    mx = mjx.put_model(for_mjx(physics_only(model) if strip else model.mj), impl="jax", device=jax.local_devices()[0])
     if dtype is not None:
         dtype = jnp.dtype(dtype)
         mx = jax.tree_util.tree_map(
