@@ -31,19 +31,21 @@ def dense_map():
 
 @pytest.mark.slow
 def test_tune_beats_the_best_cell_of_a_dense_map(dense_map, tmp_path):
+    """At the map's budget (64 settings: its cells), CMA-ES (seed 0, population 8) reaches at least its best
+    cell (docs/tuning.md: of ten seeds at population 16, 9 do; random search, 10)."""
     times = np.where(dense_map["captured"].values, dense_map["t_capture"].values, 6.0)
     best_cell = float(times.min())
     assert best_cell < 6.0  # the map captures somewhere: the test is not trivial
     map_path = sm.save_map(dense_map, tmp_path / "map.npz")
-    result = tune("pfl1", **SMALL, population=8, max_evaluations=96, verify=False, out=tmp_path / "run",
+    result = tune("pfl1", **SMALL, population=8, max_evaluations=64, verify=False, out=tmp_path / "run",
                   map_path=map_path)
-    assert result.evaluations == 96 and result.value <= best_cell
+    assert result.evaluations == dense_map["captured"].size == 64 and result.value <= best_cell
     assert 10 <= result.gains["kp"] <= 48 and 2 <= result.gains["kd"] <= 14
     # the winner's figure is its objective: re-simulated on MuJoCo C (float64) it captures then, to a step or two
     traj = sm.simulate("pfl1", **result.gains, duration=6.0)
     assert traj.captured and float(traj.verdict.t_capture) == pytest.approx(result.value, abs=2.5e-3)
     saved = json.loads((tmp_path / "run" / "result.json").read_text())
-    assert saved["gains"] == result.gains and saved["value"] == result.value and saved["evaluations"] == 96
+    assert saved["gains"] == result.gains and saved["value"] == result.value and saved["evaluations"] == 64
     history = json.loads((tmp_path / "run" / "history.json").read_text())["history"]
     assert [r["best_so_far"] for r in history] == sorted((r["best_so_far"] for r in history), reverse=True)
     assert history[-1]["best_so_far"] == result.value
