@@ -76,3 +76,26 @@ def test_ruff_is_clean():
     proc = subprocess.run([sys.executable, "-m", "ruff", "check", "src", "tests", "bench", "examples"], cwd=ROOT,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:]
+
+
+# library messages that still name a flag: keywords whose flag is spelled otherwise (ranges: --range, map_path:
+# --map, tune's), and advice about another command (robustness: "run the sweep with --vary")
+FLAGS_IN_LIBRARY_MESSAGES = {("studies/tuning/report.py", "--map"), ("studies/tuning/config.py", "--range"),
+                             ("studies/robustness.py", "--vary"), ("studies/robustness.py", "--obs-noise")}
+
+
+def test_library_errors_name_keywords_and_the_commands_show_flags():
+    """An InputError of the library names the keyword (`options=` lets the command line write it as a flag,
+    InputError.flagged); only the commands (cli/) word messages as flags."""
+    import re
+
+    found = set()
+    for path in PACKAGE.rglob("*.py"):
+        name = str(path.relative_to(PACKAGE))
+        if name.startswith("cli/"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "InputError" and node.args:
+                texts = [n.value for n in ast.walk(node.args[0]) if isinstance(n, ast.Constant) and isinstance(n.value, str)]
+                found |= {(name, flag) for text in texts for flag in re.findall(r"(?<![\w-])--[a-z][\w-]*", text)}
+    assert found == FLAGS_IN_LIBRARY_MESSAGES

@@ -237,8 +237,8 @@ def test_card_files_never_collide_and_keep_other_configurations(tmp_path):
     assert card_digest("energy", {"k3": 30.2, "k1": 2.0}, criteria=["delay"]) == paths[0][1]  # k1's default
     paths[0][0].write_text(json.dumps({"run": {"config_sha256": paths[0][1]}}))
     assert card_paths(settings, tmp_path, criteria=["delay"]) == paths  # the same configuration: written again
-    with pytest.raises(InputError, match="holds a score card of another configuration: choose another --out, or"
-                                         " give --force"):
+    with pytest.raises(InputError, match="holds a score card of another configuration: choose another out, or"
+                                         " give force=True"):
         card_paths(settings, tmp_path, criteria=["delay"], seed=1)
     assert card_paths(settings, tmp_path, criteria=["delay"], seed=1, force=True)[0][0] == paths[0][0]
     paths[1][0].write_text("{}")  # a card written before cards recorded their configuration

@@ -75,12 +75,12 @@ class Capture:
         try:
             values = [float(v) for v in rest.split(",")]
         except ValueError:
-            raise InputError(f"--capture {text!r}: expected RHO, lyapunov:RHO or box:ANGLE,RATE") from None
+            raise InputError(f"capture {text!r}: expected RHO, lyapunov:RHO or box:ANGLE,RATE", options=("capture",)) from None
         if kind == "lyapunov" and len(values) == 1:
             return cls(kind=kind, level=values[0])
         if kind == "box" and len(values) == 2:
             return cls(kind=kind, angle=values[0], rate=values[1])
-        raise InputError(f"--capture {text!r}: expected RHO, lyapunov:RHO or box:ANGLE,RATE")
+        raise InputError(f"capture {text!r}: expected RHO, lyapunov:RHO or box:ANGLE,RATE", options=("capture",))
 
     def describe(self) -> str:
         if self.kind == "lyapunov":

@@ -87,8 +87,8 @@ class SweepConfig:
         law = resolve_law(self.controller)
         object.__setattr__(self, "_law", law)
         if law.balance_only:
-            raise InputError(f"--controller {law_spec(law, self.controller)!r}: allowed {', '.join(SWEEP_LAWS)}"
-                             " or MODULE:NAME (a law with gains)")
+            raise InputError(f"controller {law_spec(law, self.controller)!r}: allowed {', '.join(SWEEP_LAWS)}"
+                             " or MODULE:NAME (a law with gains)", options=("controller",))
         for name, spec, _ in declared(SweepConfig):
             object.__setattr__(self, name, check_declared(name, spec, getattr(self, name)))
         check_law_for(law, (self.engine, "fused") if self.kernel == "pallas" else (self.engine,),

@@ -59,7 +59,7 @@ def plants_captured(model, law, gains: dict, plants: dict[str, np.ndarray], *, d
              torque_limit: float, obs_noise: float, delay: float, engine: str, dtype: str, rule: SuccessRule) -> dict:
     """Verdicts of one gain set over all plants (plants[name]: that parameter's value for each plant); delay [s]."""
     if not plants:
-        raise InputError("no plant parameters to vary (give --vary or --plant-set)")
+        raise InputError("plant_set and vary are both empty: no plant parameters to vary", options=("plant_set", "vary"))
     config = ControllerConfig.for_law(law, **gains, feedback=feedback, torque_limit=torque_limit)
     n = len(next(iter(plants.values())))
     cells = CellSpec(plant=tuple(plants), seed=obs_noise > 0)

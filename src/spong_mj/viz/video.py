@@ -115,15 +115,16 @@ def frame_times(runs: Sequence[Run], start: float, duration: float | None, fps: 
     end, step = min(r.t[-1] for r in runs), min(r.step for r in runs)
     if still:
         if start > end + 0.5 * step:
-            raise InputError(f"--start {start:g} s is past the end of the run ({end:g} s)")
+            raise InputError(f"start {start:g} s is past the end of the run ({end:g} s)", options=("start",))
         return np.array([start])
     if start >= end:
-        raise InputError(f"--start {start:g} s is not before the end of the run ({end:g} s)")
+        raise InputError(f"start {start:g} s is not before the end of the run ({end:g} s)", options=("start",))
     duration = duration or end - start
     if start + duration > end + 0.5 * step:
-        raise InputError(f"--start + --duration = {start + duration:g} s goes past the end of the run ({end:g} s)")
+        raise InputError(f"start + duration = {start + duration:g} s goes past the end of the run ({end:g} s)",
+                         options=("start", "duration"))
     if fps * step > 1 + 1e-9:
-        raise InputError(f"--fps {fps:g} exceeds the run's sample rate ({1 / step:g} Hz)")
+        raise InputError(f"fps {fps:g} exceeds the run's sample rate ({1 / step:g} Hz)", options=("fps",))
     return start + np.arange(max(1, round(duration * fps))) / fps
 
 
@@ -133,18 +134,20 @@ def check_view(model: AcrobotModel, width: int, height: int, camera: str) -> Non
 
     cameras = [mujoco.mj_id2name(model.mj, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.mj.ncam)]
     if camera not in cameras:
-        raise InputError(f"--camera {camera!r} unknown; the model's cameras: {', '.join(cameras)}")
+        raise InputError(f"camera {camera!r} unknown; the model's cameras: {', '.join(cameras)}", options=("camera",))
     buffer = model.mj.vis.global_
     if width > buffer.offwidth or height > buffer.offheight:
-        raise InputError(f"--width x --height {width} x {height} exceeds MuJoCo's off-screen buffer of"
-                         f" {buffer.offwidth} x {buffer.offheight} (the model's <visual><global offwidth offheight>)")
+        raise InputError(f"width x height {width} x {height} exceeds MuJoCo's off-screen buffer of"
+                         f" {buffer.offwidth} x {buffer.offheight} (the model's <visual><global offwidth offheight>)",
+                         options=("width", "height"))
 
 
 def check_outputs(paths: Sequence[str | Path], width: int, height: int) -> list[Path]:
     """The output paths (.mp4, .gif, .png), refused before any work if they cannot be written."""
     paths = [check_writable(p, OUTPUT_SUFFIXES) for p in paths]
     if any(p.suffix == ".mp4" for p in paths) and (width % 2 or height % 2):
-        raise InputError(f"MP4 (H.264) needs an even --width and --height, got {width} x {height}")
+        raise InputError(f"MP4 (H.264) needs an even width and height, got {width} x {height}",
+                         options=("width", "height"))
     return paths
 
 

@@ -237,7 +237,7 @@ def card_paths(settings: Sequence[tuple[str, Any, dict]], folder: str | Path, *,
 
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise InputError(f"--out {folder} exists and is not a folder")
+        raise InputError(f"out {folder} exists and is not a folder", options=("out",))
     check_writable(folder / "card.json", (".json",))  # an unwritable folder refused before the work
     out: list[tuple[Path, str]] = []
     for label, law, gains in settings:
@@ -251,8 +251,8 @@ def card_paths(settings: Sequence[tuple[str, Any, dict]], folder: str | Path, *,
             except (OSError, ValueError, AttributeError):
                 old = None
             if old != digest:
-                raise InputError(f"{path} holds a score card of another configuration: choose another --out,"
-                                 " or give --force to overwrite it")
+                raise InputError(f"{path} holds a score card of another configuration: choose another out,"
+                                 " or give force=True to overwrite it", options=("out", "force"))
         out.append((path, digest))
     return out
 

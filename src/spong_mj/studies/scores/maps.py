@@ -62,7 +62,7 @@ def score_map(config, *, score: str = "robustness", profile: str = "spong", crit
     t0 = time.perf_counter()
     axes = {k: np.asarray(v, float) for k, v in config.gain_axes().items()}
     if "rho" in axes:
-        raise InputError("a score map maps the law's gains; --rho (the capture level) is not one")
+        raise InputError("a score map maps the law's gains; rho (the capture level) is not one", options=("rho",))
     mapped = [k for k, v in axes.items() if len(v) > 1]
     if not mapped:
         raise InputError("a score map needs at least one gain axis with more than one value")

@@ -193,8 +193,9 @@ def _load_checkpoint(path: Path, manifest: dict, force: bool) -> dict | None:
         return state
     if force:
         return None
-    raise InputError(f"{path.parent} holds a tuning run of a different configuration (or model, or number of"
-                     " devices), or an unreadable checkpoint; give --force to start over there, or another --out")
+    raise InputError(f"out {path.parent} holds a tuning run of a different configuration (or model, or number of"
+                     " devices), or an unreadable checkpoint; give force=True to start over there, or another out",
+                     options=("out", "force"))
 
 
 def _save_checkpoint(path: Path, state: dict) -> None:
