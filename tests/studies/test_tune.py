@@ -74,7 +74,7 @@ def test_seeded_runs_repeat_and_a_resumed_run_equals_an_uninterrupted_one(tmp_pa
     assert resumed.history == whole.history and resumed.gains == whole.gains and resumed.stop == "budget"
     assert (tmp_path / "cut" / "history.json").read_text() == (tmp_path / "whole" / "history.json").read_text()
     # another configuration in that folder is refused, then replaced with force
-    with pytest.raises(InputError, match="different configuration.*--force"):
+    with pytest.raises(InputError, match="different configuration.*force=True"):
         tune("pfl1", **FAST, max_evaluations=8, seed=9, verify=False, out=tmp_path / "cut")
     other = tune("pfl1", **FAST, max_evaluations=8, seed=9, verify=False, out=tmp_path / "cut", force=True)
     assert other.evaluations == 8 and other.history[0]["gains"] != whole.history[0]["gains"]
