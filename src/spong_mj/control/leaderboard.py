@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import reduce
+from operator import add
 from typing import NamedTuple
 
 import numpy as np
@@ -165,14 +167,6 @@ def start_costs(x0, joints: tuple = (1,)) -> CostTally:
                      d_sum=zeros, d_sq=zeros, k_down=zero.astype(xp.int32), up_last=zero > 0, final_ok=zero > 0)
 
 
-def _total(terms):
-    """terms[0] + terms[1] + ..., the first as it is (one joint: its own value, bit for bit)."""
-    total = terms[0]
-    for term in terms[1:]:
-        total = total + term
-    return total
-
-
 def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
     """Fold sample k (true state x, applied torque tau: the elbow's, or (shoulder, elbow)) into the costs."""
     taus = tau if isinstance(tau, tuple) else (tau,)
@@ -187,11 +181,11 @@ def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
     in_box = ((xp.abs(e[..., 0]) < FINAL_BOX[0]) & (xp.abs(e[..., 1]) < FINAL_BOX[1])
               & (xp.abs(e[..., 2]) < FINAL_BOX[2]) & (xp.abs(e[..., 3]) < FINAL_BOX[3]))
     zero = 0.0 * taus[0]
-    work = _total([xp.abs((x[..., j] - c.q_prev[j]) * p) for j, p in zip(joints, c.tau_prev)])
+    work = reduce(add, [xp.abs((x[..., j] - c.q_prev[j]) * p) for j, p in zip(joints, c.tau_prev)])
     return CostTally(
         q_prev=(x[..., 0], x[..., 1]), tau_prev=taus,
         energy=c.energy + xp.where(later, work, zero),
-        tau_cost=c.tau_cost + xp.where(inner, _total([t * t for t in taus]) * spec.dt, zero),
+        tau_cost=c.tau_cost + xp.where(inner, reduce(add, [t * t for t in taus]) * spec.dt, zero),
         velocity_cost=c.velocity_cost + xp.where(inner, speed * spec.dt, zero),
         d_sum=tuple(s + xp.where(later, dj, zero) for s, dj in zip(c.d_sum, d)),
         d_sq=tuple(s + xp.where(later, dj * dj, zero) for s, dj in zip(c.d_sq, d)),
@@ -206,7 +200,7 @@ def finish_costs(c: CostTally, spec: CostSpec) -> Costs:
     deviation of their torque increments (DFKI's get_tau_smoothness)."""
     xp = namespace(c.energy)
     m = spec.n_samples - 1  # torque increments
-    smooth = _total([xp.sqrt(xp.maximum(sq / m - (s / m) * (s / m), 0.0)) for s, sq in zip(c.d_sum, c.d_sq)])
+    smooth = reduce(add, [xp.sqrt(xp.maximum(sq / m - (s / m) * (s / m), 0.0)) for s, sq in zip(c.d_sum, c.d_sq)])
     finite = xp.isfinite(c.energy) & xp.isfinite(c.tau_cost) & xp.isfinite(c.velocity_cost)
     return Costs(swingup_time=(c.k_down + 1) * spec.dt, energy=c.energy, tau_cost=c.tau_cost, tau_smoothness=smooth,
                  velocity_cost=c.velocity_cost, height_success=c.up_last & finite, final_success=c.final_ok & finite)
@@ -223,9 +217,8 @@ def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
     """The same costs from a stored run (x (n+1, 4); applied tau (n+1,), the elbow's, or (n+1, 2), both
     joints'; n = spec.n_samples steps)."""
     tau = np.asarray(tau)
-    both = tau.ndim == 2
-    tally = start_costs(np.asarray(x[0]), (0, 1) if both else (1,))
-    for k in range(len(x)):
-        sample = (tau[k, 0], tau[k, 1]) if both else tau[k]
+    samples = [tuple(row) for row in tau] if tau.ndim == 2 else list(tau)
+    tally = start_costs(np.asarray(x[0]), actuated(samples[0]))
+    for k, sample in enumerate(samples[:len(x)]):
         tally = observe_costs(tally, spec, np.int32(k), np.asarray(x[k]), sample)
     return finish_costs(tally, spec)
