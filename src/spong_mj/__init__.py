@@ -4,7 +4,8 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 
 - the model: `load_model(path=None, overrides={"I1": 0.09})` -> AcrobotModel (parameters read back
   from the compiled MJCF, `.params`: AcrobotParams in SI units); `PAPER_TABLE1`, `PARAM_DOCS`;
-- laws (`spong_mj.control.laws`): `Law`, `Gain`, `Option`, `Nominal`, the built-ins `PFL1` (Sigma1,
+- laws (`spong_mj.control.laws`, their declarations in `spong_mj.control.declarations`): `Law`, `Gain`,
+  `Option`, `LQRWeights`, `Nominal`, the built-ins `PFL1` (Sigma1,
   eqs. 7-13), `PFL2` (Sigma2, eqs. 29-35), `ENERGY` (energy shaping), `LQR` (eqs. 24-28) and the
   torque building blocks `pfl1_torque`, `collocated_torque`, `energy_torque`, `lqr_torque`,
   `q2_reference`, `lyapunov_value`; `namespace` (NumPy / jax.numpy / Vec / traced-number dispatch for a
@@ -42,8 +43,9 @@ __version__ = "0.1.0"
 _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.model.mjcf", name) for name in ("load_model", "AcrobotModel")},
     **{name: ("spong_mj.model.params", name) for name in ("AcrobotParams", "PAPER_TABLE1", "PARAM_DOCS")},
+    **{name: ("spong_mj.control.declarations", name) for name in ("Gain", "Option", "LQRWeights")},
     **{name: ("spong_mj.control.laws", name) for name in (
-        "Law", "Gain", "Option", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "DFKI_PFL", "DFKI_ENERGY", "BUILTIN_LAWS", "resolve_law",
+        "Law", "Nominal", "PFL1", "PFL2", "ENERGY", "LQR", "DFKI_PFL", "DFKI_ENERGY", "BUILTIN_LAWS", "resolve_law",
         "pfl1_torque", "collocated_torque", "energy_torque", "lqr_torque", "q2_reference", "lyapunov_value")},
     "namespace": ("spong_mj.core.namespace", "namespace"),
     **{name: ("spong_mj.control.supervisor", name) for name in ("ControllerConfig", "Capture")},

@@ -59,10 +59,11 @@ def test_the_kick_at_rest_and_only_there(terms):
 
 def test_it_swings_up_alike_on_mujoco_c_and_jax():
     """MuJoCo C (the law traced into its C loop) and JAX (the analytic engine; MJX runs the same jitted law on
-    other terms, which tests/engines check) give the same run: the capture at 1.803 s."""
-    runs = {engine: sm.simulate("dfki_pfl", duration=6.0, engine=engine) for engine in ("mujoco", "analytic")}
+    other terms, which tests/engines check) give the same run: the capture at 1.661 s (with DFKI's LQR, Q = I,
+    R = 0.01; settled by 8 s)."""
+    runs = {engine: sm.simulate("dfki_pfl", duration=8.0, engine=engine) for engine in ("mujoco", "analytic")}
     assert all(r.captured for r in runs.values())
-    assert {float(r.verdict.t_capture) for r in runs.values()} == {1.803}
+    assert {float(r.verdict.t_capture) for r in runs.values()} == {1.661}
     np.testing.assert_allclose(runs["analytic"].x, runs["mujoco"].x, atol=1e-8)
 
 
@@ -81,3 +82,41 @@ def test_xin_s_torque_makes_his_lyapunov_function_fall_as_kv_dq2_squared(terms):
     np.testing.assert_allclose(residual, 0.0, atol=1e-8 * (1 + np.abs(e_err * tau)).max())
     run = sm.simulate("dfki_energy", duration=0.5, torque_limit=25.0, engine="analytic")
     assert run.meta["controller"]["law"] == "dfki_energy" and np.abs(run.tau).max() <= 25.0
+
+
+def test_dfki_s_laws_carry_dfki_s_lqr_and_the_controller_designs_it(model):
+    """dfki_pfl and dfki_energy balance with DFKI's LQRController's default weights (Q = I, R = 0.01 I; the
+    shoulder's column of B is zero, so R = 0.01 on the elbow): K and S are python-control's for those weights;
+    the package's own laws keep Q = I, R = 1."""
+    import control
+
+    from spong_mj.control.lqr import linearize_analytic
+    from spong_mj.control.supervisor import ControllerConfig, compile_controller
+
+    A, B = linearize_analytic(model.params)
+    for law, r in (("dfki_pfl", 0.01), ("dfki_energy", 0.01), ("pfl1", 1.0), ("energy", 1.0)):
+        assert sm.resolve_law(law).lqr == sm.LQRWeights(q=(1.0, 1.0, 1.0, 1.0), r=r)
+        K, S, _ = control.lqr(A, B.reshape(4, 1), np.eye(4), r * np.eye(1))
+        _, _, nominal = compile_controller(ControllerConfig(law), model.params)
+        np.testing.assert_allclose(nominal.K, np.asarray(K).reshape(4), rtol=1e-9)
+        np.testing.assert_allclose(nominal.S, S, rtol=1e-9)
+
+
+def test_a_law_s_own_lqr_weights_are_checked_and_change_the_card_s_digest():
+    import dataclasses
+
+    from spong_mj.core.errors import InputError
+    from spong_mj.studies.scores.cards import card_digest
+
+    for bad, message in ((dict(q=(1.0, 1.0, 1.0)), "q must be four finite numbers >= 0"),
+                         (dict(q=(1.0, -1.0, 1.0, 1.0)), "q must be four"), (dict(r=0.0), "r must be a finite number > 0"),
+                         (dict(r=float("inf")), "r must be")):
+        with pytest.raises(InputError, match=message):
+            sm.LQRWeights(**bad)
+    with pytest.raises(InputError, match="lqr must be an LQRWeights"):
+        dataclasses.replace(sm.PFL1, lqr=(1.0, 0.01))
+    own = dataclasses.replace(sm.PFL1, name="pfl1_dfki_lqr", lqr=sm.LQRWeights(r=0.01))
+    plain = dataclasses.replace(sm.PFL1, name="pfl1_dfki_lqr")
+    gains = {"kp": 40.0, "kd": 8.0}
+    assert card_digest(own, gains) != card_digest(plain, gains)
+    assert card_digest(sm.PFL1, gains) == card_digest("pfl1", gains)

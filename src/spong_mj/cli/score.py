@@ -112,7 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         st = cards[0].settings
         print(f"{leaderboard.VERSION}; profile {args.profile}: dt {st['dt']:g} s, {st['duration']:g} s,"
               f" |tau| <= {st['torque_limit']:g} N m, {args.engine} engine, seed {args.seed};"
-              f" supervisor {cards[0].run['supervisor']['describe']}")
+              f" supervisor {cards[0].run['supervisor']['describe']}"
+              + (f"; the law's LQR: Q = diag({', '.join(f'{q:g}' for q in lqr['Q_diagonal'])}), R = {lqr['R']:g}"
+                 if (lqr := cards[0].run.get("lqr")) else ""))
         print(card_table(cards))
         for note in filter(None, map(nonfinite_note, cards)):
             print(note)

@@ -39,8 +39,8 @@ import os
 import traceback
 from typing import Any, Callable, Mapping, NamedTuple
 
+from spong_mj.control.declarations import Gain, LQRWeights, Option
 from spong_mj.control.dfki import dfki_energy_torque, dfki_pfl_torque
-from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.namespace import namespace
 from spong_mj.model import analytic
@@ -58,72 +58,6 @@ class Nominal(NamedTuple):
     lumped: Lumped
 
 
-@dataclasses.dataclass(frozen=True)
-class Gain:
-    """A numeric parameter of a law: its default and the allowed range.
-
-    Allowed: finite values v with lo < v <= hi (lo <= v when `closed_lo`).
-    log: the range spans decades (searched log-scaled by tuners).
-    """
-
-    name: str
-    default: float
-    doc: str = ""
-    lo: float = 0.0
-    hi: float = math.inf
-    closed_lo: bool = False
-    log: bool = False
-
-    def __post_init__(self) -> None:
-        if not self.name.isidentifier():
-            raise InputError(f"gain name {self.name!r} must be a Python identifier")
-        self.check(self.default)
-
-    def check(self, value) -> float:
-        """The value as a float, or an InputError naming the gain and what is allowed."""
-        number = real_number(value)  # NumPy scalars and 0-d arrays too
-        if number is None or not math.isfinite(number):
-            raise InputError(f"{self.name} must be a finite number, got {value!r}")
-        if number < self.lo or (number == self.lo and not self.closed_lo) or number > self.hi:
-            raise InputError(f"{self.name} must be {self.allowed()}, got {number}")
-        return float(number)
-
-    def allowed(self) -> str:
-        if math.isinf(self.lo) and math.isinf(self.hi):
-            return "finite"
-        low = f"{'>=' if self.closed_lo else '>'} {self.lo:g}" if not math.isinf(self.lo) else ""
-        if math.isinf(self.hi):
-            return low
-        return f"in {'[' if self.closed_lo else '('}{self.lo:g}, {self.hi:g}]" if low else f"<= {self.hi:g}"
-
-
-@dataclasses.dataclass(frozen=True)
-class Option:
-    """A static choice of a law (a string; jit specializes on it)."""
-
-    name: str
-    default: str
-    choices: tuple[str, ...]
-    doc: str = ""
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.name, str) and self.name.isidentifier()):
-            raise InputError(f"option name {self.name!r} must be a Python identifier")
-        if isinstance(self.choices, str) or not self.choices or not all(isinstance(c, str) for c in self.choices):
-            raise InputError(f"option {self.name}: choices must be a non-empty tuple of strings, got {self.choices!r}")
-        object.__setattr__(self, "choices", tuple(self.choices))
-        if len(set(self.choices)) != len(self.choices):
-            raise InputError(f"option {self.name}: choices {self.choices!r} name a choice twice")
-        if self.default not in self.choices:
-            raise InputError(f"option {self.name}: default {self.default!r} is not one of its choices"
-                             f" ({', '.join(self.choices)})")
-
-    def check(self, value) -> str:
-        if value not in self.choices:
-            raise InputError(f"{self.name} {value!r} unknown; allowed: {', '.join(self.choices)}")
-        return str(value)
-
-
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Law:
     """A control law: name, gains, settings, options and its torque function (see the module doc).
@@ -132,7 +66,8 @@ class Law:
     gains: the numbers a map or a tuner varies; settings: numbers with a default that are not mapped
     unless asked.  balance_only: the law balances by itself (the LQR): it starts in balance mode and
     the supervisor never switches.  requires: params -> None, or the reason the law cannot control
-    that plant (checked before any run).  paths: where the torque function runs (PATHS).
+    that plant (checked before any run).  paths: where the torque function runs (PATHS).  lqr: the
+    weights of the balancing LQR its controller designs (default Q = I, R = 1).
     """
 
     name: str
@@ -144,6 +79,7 @@ class Law:
     balance_only: bool = False
     requires: Callable[[AcrobotParams], str | None] | None = None
     paths: tuple[str, ...] = PATHS
+    lqr: LQRWeights = LQRWeights()
     doc: str = ""
 
     def __post_init__(self) -> None:
@@ -157,6 +93,8 @@ class Law:
         taken = [n for n in names if n in PLANT_AXES or n in ("rho", "seed")]
         if taken:
             raise InputError(f"law {self.name!r}: {taken[0]!r} names a map axis of its own (plant parameters, rho, seed)")
+        if not isinstance(self.lqr, LQRWeights):
+            raise InputError(f"law {self.name!r}: lqr must be an LQRWeights, got {self.lqr!r}")
         bad = [p for p in self.paths if p not in PATHS]
         if bad:
             raise InputError(f"law {self.name!r}: unknown path {bad[0]!r}; allowed: {', '.join(PATHS)}")
@@ -301,20 +239,24 @@ LQR = Law(
     name="lqr", title="LQR balance only", torque=lambda M, b, x, g, nominal: lqr_torque(x, nominal.K),
     balance_only=True, doc="tau = -K x~ (eq. 28), K of eq. (27)",
 )
+# DFKI's LQRController's default weights (controller/lqr/lqr_controller.py, set_cost_parameters: Q = I,
+# R = 0.01 I on both torques; the shoulder's column of B is zero on the acrobot, so R = 0.01 on the elbow)
+DFKI_LQR = LQRWeights(q=(1.0, 1.0, 1.0, 1.0), r=0.01)
 DFKI_PFL = Law(
     name="dfki_pfl", title="DFKI's non-collocated PFL",
     torque=lambda M, b, x, g, nominal: dfki_pfl_torque(M, b, x, g.k1, g.k2, g.k3, g.kick, nominal.lumped),
     gains=(Gain("k1", 44.0, "DFKI PFL: q1 gain (kpos) [1/s^2]"), Gain("k2", 9.0, "DFKI PFL: dq1 gain (kvel) [1/s]"),
            Gain("k3", 0.0, "DFKI PFL: energy gain (ken)", closed_lo=True)),
     settings=(Gain("kick", 500.0, "DFKI PFL: the torque at rest near hanging (its torque limit) [N m]"),),
-    requires=_sigma1_requires, doc="DFKI's non-collocated PFL (spong_mj.control.dfki): q1 wrapped, the kick at rest",
+    requires=_sigma1_requires, lqr=DFKI_LQR,
+    doc="DFKI's non-collocated PFL (spong_mj.control.dfki): q1 wrapped, the kick at rest",
 )
 DFKI_ENERGY = Law(
     name="dfki_energy", title="Xin's energy controller (DFKI's)",
     torque=lambda M, b, x, g, nominal: dfki_energy_torque(M, b, x, g.kp, g.kd, g.kv, nominal.lumped),
     gains=(Gain("kp", 61.2, "Xin: q2 gain [1/s^2]"), Gain("kd", 35.8, "Xin: energy-term gain"),
            Gain("kv", 66.3, "Xin: dq2 gain [1/s]")),
-    doc="Xin's energy controller as DFKI's EnergyController (spong_mj.control.dfki)",
+    lqr=DFKI_LQR, doc="Xin's energy controller as DFKI's EnergyController (spong_mj.control.dfki)",
 )
 BUILTIN_LAWS: dict[str, Law] = {law.name: law for law in (PFL1, PFL2, ENERGY, LQR, DFKI_PFL, DFKI_ENERGY)}
 LAWS = tuple(BUILTIN_LAWS)

@@ -80,7 +80,7 @@ PROFILES = ("leaderboard", "spong")
 # each profile's supervisor: (capture level of x~'Sx~, latched).  'leaderboard': DFKI's PFL + LQR controllers'
 # switch (double_pendulum 1e8544e, controller/partial_feedback_linearization/symbolic_pfl.py,
 # SymbolicPFLAndLQRController with lqr/lqr_controller.py's cost_to_go_cut = 15): the LQR at every step whose
-# x~'Sx~ <= 15, the swing-up law otherwise, never latched (on the package's LQR, eq. 28: DFKI's Q and R differ).
+# x~'Sx~ <= 15, the swing-up law otherwise, never latched (on the LQR the law carries: DFKI's for its laws).
 # 'spong': the package's, the LQR from the first x~'Sx~ < 30 on.
 SUPERVISORS = {"leaderboard": (15.0, False), "spong": (30.0, True)}
 

@@ -222,13 +222,15 @@ def compile_controller(
 
     params: the controller's model (nominal plant).  torque_range: the model's own
     actuator range (ctrlrange x gear), intersected with config.torque_limit.
-    design: an LQRDesign; default the LQR of eq. (27) for params.
+    design: an LQRDesign; default the LQR of eq. (27) for params with the law's weights (`Law.lqr`).
     Refuses a law for a plant it cannot control (Sigma1 without strong inertial coupling).
     """
     from spong_mj.control.lqr import balance_design
 
     config.law.check_plant(params)
-    design = balance_design(params) if design is None else design
+    if design is None:
+        weights = config.law.lqr
+        design = balance_design(params, np.diag(weights.q), weights.r)
     lo, hi = -config.torque_limit, config.torque_limit
     if torque_range is not None:
         lo, hi = max(lo, torque_range[0]), min(hi, torque_range[1])
