@@ -128,6 +128,34 @@ def test_a_pulse_changes_the_momentum_by_its_impulse(model):
     assert np.abs(run.x[: int(float(mu - 6 * sigma) / 4e-4), 2:]).max() < 1e-8  # at rest before it
 
 
+def test_a_given_pulse_profile_acts_as_given_on_its_joints_and_the_same_on_mujoco_c_and_jax():
+    """Pulses(profile=...) (a profile the leaderboard's benchmarker drew, replayed): the torque at t is the sum of
+    its Gaussians on the joints named, whatever the seed; MuJoCo C and JAX run it alike."""
+    profile = ((1.2, 0.05, 2.0, 1), (2.0, 0.08, -3.0, 1), (1.5, 0.06, 4.0, 0))
+    pulses = Pulses(joints=(1,), profile=profile)
+    values = Disturbances(pulses=pulses, seed=5).values(2e-3)
+    params = disturb.pulse_parameters(pulses, values, np.float64)
+    assert params == [(1.2, 0.05, 2.0, 1.0), (2.0, 0.08, -3.0, 1.0), (1.5, 0.06, 4.0, 0.0)]
+    for t in (0.0, 1.2, 1.25, 1.5, 2.03):
+        want = 2.0 * math.exp(-((t - 1.2) ** 2) / (2 * 0.05**2)) - 3.0 * math.exp(-((t - 2.0) ** 2) / (2 * 0.08**2))
+        shoulder, elbow = disturb.pulse_torques(pulses, params, values, t)
+        assert shoulder == 0.0 and abs(elbow - want) < 1e-12  # the shoulder's pulse does not act: joints (1,)
+    runs = {e: sm.simulate("userlaws:PASSIVE", duration=3.0, dt=2e-3, engine=e, feedback="zoh",
+                           disturbances=Disturbances(pulses=pulses), x0=(-math.pi / 2, 0.0, 0.0, 0.0))
+            for e in ("mujoco", "analytic")}
+    assert np.abs(runs["mujoco"].x - runs["analytic"].x).max() < 1e-9
+    assert np.abs(runs["analytic"].x[-1, 2:]).max() > 0.1  # the pulses moved the arm
+
+
+@pytest.mark.parametrize("profile, message", [
+    (((1.0, 0.0, 1.0, 1),), "sigma > 0"), (((1.0, 0.1, 1.0, 2),), "joint 0 or 1"),
+    (((1.0, 0.1, float("nan"), 1),), "finite mu, amplitude"), (((1.0, 0.1),), r"must be \(mu, sigma, amplitude, joint\)"),
+])
+def test_bad_pulse_profiles_are_refused_in_one_line(profile, message):
+    with pytest.raises(InputError, match=message):
+        Pulses(profile=profile)
+
+
 def test_noise_is_reproducible_from_the_seed_and_the_same_on_numpy_and_jax():
     k = np.arange(2000, dtype=np.uint32)
     a = noise.normal(np.uint32(3), 1, k, np.float64)

@@ -44,7 +44,9 @@ class Pulses:
     2 per_joint centres, the first at gap + U wiggle, each next gap + U wiggle later
     (wiggle = (horizon - (n + 1) gap) / n), shuffled over the two joints; widths sigma
     ~ U(width); magnitudes ~ U(amplitude) with a random sign.  joints: those the pulses
-    act on (the leaderboard's acrobot plant drops the shoulder's: joints = (1,))."""
+    act on (the leaderboard's acrobot plant drops the shoulder's: joints = (1,)).  profile: pulses
+    given instead of drawn, the same for every cell: (mu [s], sigma [s], amplitude [N m], joint 0 or 1)
+    each (e.g. a profile the leaderboard's benchmarker drew, replayed)."""
 
     per_joint: int = 3
     gap: float = 1.0
@@ -52,8 +54,19 @@ class Pulses:
     width: tuple[float, float] = (0.05, 0.1)
     amplitude: tuple[float, float] = (0.5, 5.0)
     joints: tuple[int, ...] = (0, 1)
+    profile: tuple[tuple[float, float, float, int], ...] = ()
 
     def __post_init__(self) -> None:
+        try:
+            profile = tuple((float(mu), float(sigma), float(a), int(j)) for mu, sigma, a, j in self.profile)
+        except (TypeError, ValueError):
+            raise InputError("pulse profile must be (mu, sigma, amplitude, joint) tuples,"
+                             f" got {self.profile!r}") from None
+        bad = [p for p in profile if not (all(map(math.isfinite, p[:3])) and p[1] > 0 and p[3] in (0, 1))]
+        if bad:
+            raise InputError(f"pulse profile entry {bad[0]} must have finite mu, amplitude, sigma > 0 and joint 0"
+                             " or 1")
+        object.__setattr__(self, "profile", profile)
         if isinstance(self.per_joint, bool) or not isinstance(self.per_joint, int) or self.per_joint < 1:
             raise InputError(f"pulses per joint must be a whole number >= 1, got {self.per_joint!r}")
         n = 2 * self.per_joint
@@ -70,7 +83,9 @@ class Pulses:
     def scaled(self, time: float, torque: float) -> "Pulses":
         return dataclasses.replace(self, gap=self.gap * time, horizon=self.horizon * time,
                                    width=tuple(w * time for w in self.width),
-                                   amplitude=tuple(a * torque for a in self.amplitude))
+                                   amplitude=tuple(a * torque for a in self.amplitude),
+                                   profile=tuple((mu * time, sigma * time, a * torque, j)
+                                                 for mu, sigma, a, j in self.profile))
 
 
 class DisturbanceSpec(NamedTuple):
@@ -269,6 +284,8 @@ def pulse_parameters(pulses: Pulses, values: DisturbanceValues, dtype):
     a number), drawn from its seed: centres as the leaderboard spaces them, then a random half to
     the elbow (ranked random keys: a shuffle without a sort)."""
     xp = namespace(values)
+    if pulses.profile:
+        return [(mu, sigma, a, float(j)) for mu, sigma, a, j in pulses.profile]
     n = 2 * pulses.per_joint
     wiggle = (pulses.horizon - (n + 1) * pulses.gap) / n
     u = lambda i, j: noise.uniform(values.seed, noise.PULSE + 4 * i + j, 0, dtype)  # noqa: E731
