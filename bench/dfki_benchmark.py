@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -80,12 +79,13 @@ def replay_pulses(law: str, gains: dict, pulses: list[dict], *, timing: str = "d
     `dfki_lagged_samples`: each centre in that stretch moved by dt (exact for a pulse far from the stretch's
     ends; `timing_error` says how far from exact where one is near)."""
     import spong_mj as sm
+    from spong_mj.control import leaderboard
     from spong_mj.control.disturbances import Disturbances, Pulses
-    from spong_mj.control.leaderboard import FINAL_BOX
-    from spong_mj.model.coords import upright_error
 
-    dt = 0.002
-    first, last = (k * dt for k in dfki_lagged_samples(dt))
+    st = leaderboard.settings("leaderboard", {}, (0.0, 0.0, 0.0, 0.0))  # the profile's run (no scaling)
+    level, _ = leaderboard.SUPERVISORS["leaderboard"]  # released at the capture level: DFKI's switch
+    dt = st.dt
+    first, last = (k * dt for k in dfki_lagged_samples(dt, round(st.duration / dt)))
     out = []
     for p in pulses:
         profile = []
@@ -94,11 +94,10 @@ def replay_pulses(law: str, gains: dict, pulses: list[dict], *, timing: str = "d
                 if timing == "dfki":
                     mu = mu + dt if first < mu < last else mu
                 profile.append((mu, sigma, a, j))
-        run = sm.simulate(law, duration=10.0, dt=dt, x0=(-math.pi / 2, 0.0, 0.0, 0.0), engine="analytic",
-                          capture="15", release=15.0, torque_limit=TORQUE_LIMIT, feedback="zoh",
+        run = sm.simulate(law, duration=st.duration, dt=dt, x0=st.x0, engine="analytic", capture=f"{level:g}",
+                          release=level, torque_limit=TORQUE_LIMIT, feedback="zoh",
                           disturbances=Disturbances(pulses=Pulses(joints=(1,), profile=tuple(profile))), **gains)
-        e = np.abs(upright_error(np.asarray(run.x)[-1]))
-        out.append(bool(np.all(e < np.asarray(FINAL_BOX))))
+        out.append(bool(leaderboard.in_final_box(np.asarray(run.x)[-1])))
     return out
 
 
@@ -129,13 +128,13 @@ def compare(dfki: dict, card) -> dict:
     n = len(MODEL_PARAMETERS)
     model = np.asarray(card.level_success["model"], dtype=bool).reshape(n, -1)
     ours_model = {p: model[k].tolist() for k, p in enumerate(MODEL_PARAMETERS)}
-    rel = {k: abs(card.costs[k] - v) / max(abs(v), 1e-300) if v else abs(card.costs[k])
-           for k, v in dfki["costs"].items()}
+    def relative(ours, theirs):  # absolute where DFKI's is 0
+        return abs(ours - theirs) / abs(theirs) if theirs else abs(ours)
+
     return {
         "performance": card.performance, "costs": card.costs, "criteria": card.criteria,
-        "performance_relative_difference": abs(card.performance - dfki["performance"]) / max(dfki["performance"], 1e-300)
-        if dfki["performance"] else abs(card.performance),
-        "costs_relative_difference": rel,
+        "performance_relative_difference": relative(card.performance, dfki["performance"]),
+        "costs_relative_difference": {k: relative(card.costs[k], v) for k, v in dfki["costs"].items()},
         "model_counts": {p: int(sum(v)) for p, v in ours_model.items()},
         "model_equal": ours_model == dfki["model_successes"],
         "model_differing_runs": [[p, i] for p in MODEL_PARAMETERS for i, (a, b) in

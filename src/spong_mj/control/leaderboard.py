@@ -152,6 +152,14 @@ def tip_height(x, l1: float, l2: float):
     return l1 * xp.sin(x[..., 0]) + l2 * xp.sin(x[..., 0] + x[..., 1])
 
 
+def in_final_box(x):
+    """The robustness criteria's success of a final state: its wrapped errors and rates within FINAL_BOX."""
+    xp = namespace(x)
+    e = upright_error(x)
+    return ((xp.abs(e[..., 0]) < FINAL_BOX[0]) & (xp.abs(e[..., 1]) < FINAL_BOX[1])
+            & (xp.abs(e[..., 2]) < FINAL_BOX[2]) & (xp.abs(e[..., 3]) < FINAL_BOX[3]))
+
+
 def actuated(tau) -> tuple:
     """The joints a sample's torque acts on: an elbow torque alone (the acrobot: (1,)) or a pair (shoulder,
     elbow) of a double pendulum's two motors ((0, 1); the leaderboard's formulas sum over both)."""
@@ -177,9 +185,6 @@ def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
     speed = x[..., 2] ** 2 + x[..., 3] ** 2
     d = tuple(t - p for t, p in zip(taus, c.tau_prev))
     up = tip_height(x, spec.l1, spec.l2) > spec.height
-    e = upright_error(x)
-    in_box = ((xp.abs(e[..., 0]) < FINAL_BOX[0]) & (xp.abs(e[..., 1]) < FINAL_BOX[1])
-              & (xp.abs(e[..., 2]) < FINAL_BOX[2]) & (xp.abs(e[..., 3]) < FINAL_BOX[3]))
     zero = 0.0 * taus[0]
     work = reduce(add, [xp.abs((x[..., j] - c.q_prev[j]) * p) for j, p in zip(joints, c.tau_prev)])
     return CostTally(
@@ -191,7 +196,7 @@ def observe_costs(c: CostTally, spec: CostSpec, k, x, tau) -> CostTally:
         d_sq=tuple(s + xp.where(later, dj * dj, zero) for s, dj in zip(c.d_sq, d)),
         k_down=xp.where((k >= 1) & inner & ~up, k, c.k_down).astype(xp.int32),
         up_last=xp.where(k == n - 2, up, c.up_last),
-        final_ok=xp.where(k == n, in_box, c.final_ok),
+        final_ok=xp.where(k == n, in_final_box(x), c.final_ok),
     )
 
 

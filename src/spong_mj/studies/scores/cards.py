@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from spong_mj.control import leaderboard
-from spong_mj.control.laws import LQRWeights
+from spong_mj.control.declarations import LQRWeights
 from spong_mj.core.errors import InputError
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.studies.scores.scoring import (
@@ -78,8 +78,8 @@ def cards_from(scores: "PopulationScores", labels: Sequence[str]) -> list[ScoreC
     run = {"engine": scores.engine, "dtype": scores.dtype, "seed": scores.seed, "feedback": "zoh",
            "integrator": "RK4", "rollouts": p.n_cells, "batch_wall_s": scores.timing["wall_s"],
            "supervisor": supervisor_record(config.capture)}
-    if config.law.lqr != LQRWeights():  # said only where a law carries its own (the committed cards stay as they are)
-        run["lqr"] = lqr_record(config.law.lqr)
+    if lqr := own_lqr(config.law):  # said only where a law carries its own (the committed cards stay as they are)
+        run["lqr"] = lqr
     levels = {k: np.asarray(v).tolist() for k, v in p.levels.items()}
     cards = []
     for i, label in enumerate(labels):
@@ -100,9 +100,11 @@ def cards_from(scores: "PopulationScores", labels: Sequence[str]) -> list[ScoreC
     return cards
 
 
-def lqr_record(weights) -> dict:
-    """A card's record of the balancing LQR's weights: Q's diagonal and R."""
-    return {"Q_diagonal": list(weights.q), "R": weights.r}
+def own_lqr(law) -> dict | None:
+    """A card's record of the weights of the LQR a law carries (Q's diagonal and R); None for the package's
+    default weights (so the cards and digests of the package's LQR stay as they were)."""
+    w = law.lqr
+    return None if w == LQRWeights() else {"Q_diagonal": list(w.q), "R": w.r}
 
 
 def nonfinite_note(card: "ScoreCard") -> str:
@@ -227,8 +229,8 @@ def card_digest(law: Any, gains: dict, *, profile: str = "spong", criteria: Sequ
     supervisor = card_supervisor(profile, config.capture, capture, release, switch=config.switch)
     if supervisor != Capture():
         key["supervisor"] = supervisor_record(supervisor)
-    if config.law.lqr != LQRWeights():  # the LQR a law carries (the digests of the package's LQR as before)
-        key["lqr"] = lqr_record(config.law.lqr)
+    if lqr := own_lqr(config.law):
+        key["lqr"] = lqr
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
