@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).parents[1]
 PACKAGE = ROOT / "src" / "spong_mj"
-SHIMS = {"sweep", "simulate", "validate", "figures", "render", "basin", "robustness", "score", "tune"}
+SHIMS = {"sweep", "simulate", "validate", "figures", "render", "basin", "robustness", "score", "tune", "explore"}
 
 
 def test_the_layer_contracts_hold():

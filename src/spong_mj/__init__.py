@@ -24,6 +24,8 @@ The public API (imported on first use, so `import spong_mj` is cheap and changes
 - gain tuning: `tune(controller, objective="capture_rate", torque_limit=..., max_evaluations=...)`
   -> TuneResult (CMA-ES, a population per batch, IPOP restarts, resumable `out=` folder);
   `tune_config`, `TuneConfig`, `random_search` (the baseline at equal evaluations);
+- the map explorer: `explore(maps)` -> a running `Explorer` (its `url`; a notebook shows the page inline),
+  `explore_static(maps, out)` -> one HTML file that opens with no server;
 - videos: `render(trajectories, out=None)` -> frames or files; `use_offscreen_gl()`; the paper's figures:
   `paper_figures(out=..., only=...)` -> the PNGs written;
 - settings: `ControllerConfig`, `Capture`, `SuccessRule`; errors: `InputError`; `use_compile_cache()`
@@ -70,6 +72,8 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.studies.validation", name) for name in ("validation_report", "ValidationReport")},
     **{name: ("spong_mj.viz.video", name) for name in ("render", "use_offscreen_gl")},
     "paper_figures": ("spong_mj.viz.paper_figures", "paper_figures"),
+    **{name: ("spong_mj.explorer.server", name) for name in ("explore", "Explorer")},
+    "explore_static": ("spong_mj.explorer.static", "explore_static"),
     "InputError": ("spong_mj.core.errors", "InputError"),
     "use_compile_cache": ("spong_mj.core.caches", "use_compile_cache"),
 }

@@ -17,6 +17,7 @@ COMMANDS = {
     "robustness": "gain sets ranked by the share of perturbed plants they capture",
     "score": "leaderboard score cards (performance, robustness) of controller settings",
     "tune": "CMA-ES tuning of a law's gains, a whole population per batch (resumable)",
+    "explore": "gain maps in the browser: heatmaps, a click runs a cell (its plots and video)",
 }
 
 

@@ -128,16 +128,6 @@ def snap_to_grid(coords: dict[str, np.ndarray], wanted: dict[str, float], flag: 
     return tuple(index), cell
 
 
-def verdict_text(captured, t_capture, status, final_error) -> str:
-    from spong_mj.control.metrics import COMPLETED, STATUS_NAMES
-
-    if int(status) != COMPLETED:
-        return STATUS_NAMES.get(int(status), f"status {int(status)}")
-    if bool(captured):
-        return f"captured at t = {float(t_capture):.3f} s"
-    return f"not captured (final angle error {float(final_error):.3g} rad)"
-
-
 class MapReplay:
     """A gain map written by `python -m spong_mj.sweep`, its configuration and the models to re-simulate it on."""
 
@@ -189,7 +179,7 @@ class MapReplay:
 
     def run(self, index: tuple[int, ...], cell: dict[str, float], flag: str, text: str) -> Run:
         """Re-simulate a cell on MuJoCo C, printing its verdict from the map beside the new one."""
-        from spong_mj.maps.analysis import simulate_cell
+        from spong_mj.maps.analysis import simulate_cell, verdict_text
 
         print(f"{flag} {text}: grid cell {', '.join(f'{k} = {v:g}' for k, v in cell.items())} of {self.path}")
         traj = simulate_cell(self.config, cell, self.nominal)

@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from spong_mj.control.metrics import DIVERGED, NONFINITE_TORQUE
+from spong_mj.control.metrics import COMPLETED, DIVERGED, NONFINITE_TORQUE, STATUS_NAMES
 from spong_mj.core.deprecation import deprecated_alias
 from spong_mj.core.errors import InputError
 from spong_mj.core.records import Record
@@ -107,6 +107,15 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
     return simulate(plant_model, config.controller_config(gains), np.asarray(config.x0), config.duration, config.dt,
                     engine="mujoco", rule=config.rule(), controller_model=nominal,
                     disturbances=config.disturbances() if config.delay else None)
+
+
+def verdict_text(captured, t_capture, status, final_error) -> str:
+    """A run's verdict in words: 'captured at t = 2.345 s', 'not captured (final angle error ...)', 'diverged'."""
+    if int(status) != COMPLETED:
+        return STATUS_NAMES.get(int(status), f"status {int(status)}")
+    if bool(captured):
+        return f"captured at t = {float(t_capture):.3f} s"
+    return f"not captured (final angle error {float(final_error):.3g} rad)"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,7 +7,6 @@ whatever backend the user's session has.
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -19,6 +18,17 @@ from spong_mj.control.metrics import COMPLETED
 from spong_mj.control.supervisor import BALANCE
 from spong_mj.core.errors import InputError
 from spong_mj.model.params import AcrobotParams
+from spong_mj.viz.labels import (
+    DIVERGED_COLOR,
+    GAIN_UNITS,
+    NOT_CAPTURED,
+    edges,
+    gain_label,
+    gain_marks,
+    geometric,
+    map_title,
+    pretty,
+)
 
 SWING_COLOR = "#1f5fb4"
 BALANCE_COLOR = "#d2691e"
@@ -26,13 +36,7 @@ BALANCE_COLOR = "#d2691e"
 
 __all__ = ["Figure", "Line2D", "colormap", "save", "plot_map", "edges", "link_points", "stick_strip",
            "mark_switches", "wrap_2pi", "wrap_pi", "pretty", "gain_label", "geometric", "set_scale", "status_legend",
-           "NOT_CAPTURED"]
-
-# units of the built-in laws' gains and settings (laws.Gain has no unit field; its docs name the same units)
-GAIN_UNITS = {"kp": "1/s²", "kd": "1/s", "alpha": "rad", "k1": "1/s²", "k2": "1/s", "k3": "1/s²", "q1_des": "rad",
-              "rho": "-"}
-NOT_CAPTURED, DIVERGED_COLOR = "#d9d9d9", "black"
-
+           "NOT_CAPTURED", "gain_marks", "map_title"]
 
 def colormap(name: str):
     return matplotlib.colormaps[name]
@@ -110,27 +114,6 @@ def wrap_pi(a):
     return w
 
 
-PAPER_GAINS = ((16.0, 8.0), (20.0, 8.0))  # Sigma1 (kp, kd) of the paper's Figs. 3 and 4
-
-
-def pretty(text: str) -> str:
-    """Plain-text names as the figures write them: Sigma1 -> Σ₁, x~'Sx~ -> x̃ᵀSx̃, |tau| -> |τ|."""
-    return text.replace("Sigma1", "Σ₁").replace("Sigma2", "Σ₂").replace("x~'Sx~", "x̃ᵀSx̃").replace("|tau|", "|τ|")
-
-
-def gain_label(name: str) -> str:
-    """An axis label with the gain's unit: 'kp [1/s²]' (a name without a known unit as it is)."""
-    return f"{name} [{GAIN_UNITS[name]}]" if name in GAIN_UNITS else name
-
-
-def geometric(c) -> bool:
-    """Whether axis values are log-spaced (3 or more, positive, constant ratio, not evenly spaced)."""
-    c = np.asarray(c, float)
-    if len(c) < 3 or (c <= 0).any():
-        return False
-    return np.allclose(np.diff(np.log(c)), np.log(c[1] / c[0])) and not np.allclose(np.diff(c), c[1] - c[0])
-
-
 def set_scale(ax, axis: str, log: bool) -> None:
     """Log-scale the 'x' or 'y' axis of ax where `log`, ticked at 1, 2, 5 x 10^n written as plain numbers."""
     from matplotlib import ticker
@@ -142,17 +125,6 @@ def set_scale(ax, axis: str, log: bool) -> None:
     target.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
     target.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     target.set_minor_formatter(ticker.NullFormatter())
-
-
-def edges(c: np.ndarray, log: bool = False) -> np.ndarray:
-    """Cell edges for pcolormesh from cell centres (midpoints, geometric ones for a log axis; one value: +-0.5)."""
-    c = np.asarray(c, float)
-    if len(c) == 1:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    if log:
-        return np.exp(edges(np.log(c)))
-    mid = (c[1:] + c[:-1]) / 2
-    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
 def status_legend(robust: bool = False) -> list:
@@ -181,7 +153,6 @@ def plot_map(ds, path: str | Path) -> Path:
     from spong_mj.maps.files import check_axes
 
     path = check_writable(path, (".png", ".pdf", ".svg"))
-    meta = ds.attrs
     coords = {k: ds[k].values for k in ds.attrs["axes"]}
     check_axes(coords, "plot_map(ds, path): ds")
     names = gain_axis_names(ds)
@@ -213,14 +184,7 @@ def plot_map(ds, path: str | Path) -> Path:
     cmap = colormap("viridis_r" if not robust else "viridis").with_extremes(bad=NOT_CAPTURED)
     finite = value[np.isfinite(value)]
     vmin, vmax = (0.0, 1.0) if robust else ((finite.min(), finite.max()) if finite.size else (0, 1))
-    marks = []
-    if names[:2] == ["kp", "kd"] and meta.get("config", {}).get("controller") == "pfl1":
-        paper = [(kp, kd) for kp, kd in PAPER_GAINS if ex.min() <= kd <= ex.max() and ey.min() <= kp <= ey.max()]
-        if paper:
-            marks.append(("paper's gains " + ", ".join(f"({kp:g}, {kd:g})" for kp, kd in paper), paper, "#ff4d4d"))
-        documented = _documented_gains(meta)
-        if documented and ex.min() <= documented[1] <= ex.max() and ey.min() <= documented[0] <= ey.max():
-            marks.append((f"documented gains ({documented[0]:g}, {documented[1]:g})", [documented], "#ffd84d"))
+    marks = gain_marks(ds)
     for ax, idx in zip(axs.flat, panels):
         v = value[(slice(None), slice(None)) + idx]
         d = diverged[(slice(None), slice(None)) + idx]
@@ -252,17 +216,6 @@ def plot_map(ds, path: str | Path) -> Path:
     handles = status_legend(robust) + axs.flat[0].get_legend_handles_labels()[0]
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False,
                bbox_to_anchor=(0.5, 0.0))  # below the panels (the PNG's tight box takes it in)
-    cap = ds["captured"].values
-    head = textwrap.shorten(pretty(meta["description"].split("; ")[0]), 110, placeholder=" ...")
-    capture = pretty(meta.get("capture_rule", "").split(": ", 1)[-1].split(";")[0])
-    title = (f"{head}; {capture}\n{int(cap.sum())}/{cap.size} captured; {meta['engine']} {meta['dtype']},"
-             f" {meta['config']['duration']:g} s from x0 = ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})")
+    title = map_title(ds)
     fig.suptitle(title, fontsize=9, y=1.0 + 0.025 * title.count("\n"))
     return save(fig, path)
-
-
-def _documented_gains(meta: dict) -> tuple[float, float] | None:
-    from spong_mj.control.laws import PFL1
-
-    return (PFL1.gains[0].default, PFL1.gains[1].default) if meta.get("config", {}).get("controller") == "pfl1" \
-        else None

@@ -1,0 +1,311 @@
+"""The served page: one Bokeh document per browser tab, over the maps named on the command line.
+
+Controls pick the map (or two side by side, or their difference), the variable and the value of every axis beyond
+the heatmap's two; a click on a cell re-simulates it on MuJoCo C (`spong_mj.explorer.cells`) and draws it in
+the time plots (up to MAX_RUNS overlaid), then plays its video; the view is kept in the page's URL
+(`spong_mj.explorer.views.View`), so a link reopens it.  Zooming into a big map fetches its finer cells.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import html
+
+import numpy as np
+from bokeh.events import RangesUpdate, Tap
+from bokeh.layouts import column, row
+from bokeh.models import Button, CustomJS, Div, Select
+
+from spong_mj.core.errors import InputError
+from spong_mj.explorer.cells import CellRun, CellRunner, refusal
+from spong_mj.explorer.figures import RUN_COLORS, Heatmap, trace_figures
+from spong_mj.explorer.views import (
+    MAX_VIEW_CELLS,
+    Map,
+    View,
+    difference,
+    disagreeing,
+    diverged,
+    grid,
+    label,
+    nearest,
+    plane,
+    plane_axes,
+    window,
+)
+
+MAX_RUNS = 4  # runs overlaid in the time plots
+MAX_MARKED = 5000  # disagreeing cells marked one by one (more: counted in the title)
+
+
+def heading(m: Map) -> str:
+    """The map's title as the PNG writes it (a score map: its description)."""
+    from spong_mj.viz.labels import map_title
+
+    try:
+        return f"{m.name}: " + map_title(m.ds).replace("\n", "; ")
+    except KeyError:
+        return f"{m.name}: {m.ds.attrs.get('description', m.ds.attrs.get('kind', 'map'))}"
+
+
+class Page:
+    """The document of one tab: its controls, heatmaps, time plots, runs and the view in its URL."""
+
+    def __init__(self, doc, maps: list[Map], runner: CellRunner, view: View):
+        self.doc, self.maps, self.runner = doc, maps, runner
+        self.mode = view.map
+        self.variable = view.variable or self.primary.default_variable()
+        self.picks = dict(view.picks)
+        self.runs: list[CellRun] = []
+        modes = [(str(i), m.name) for i, m in enumerate(maps)]
+        if len(maps) > 1:
+            modes += [("side", f"{maps[0].name} | {maps[1].name}"), ("diff", f"{maps[1].name} − {maps[0].name}")]
+        self.map_select = Select(title="map", value=self.mode, options=modes, name="map-select", width=260)
+        self.variable_select = Select(title="variable", name="variable-select", width=200)
+        self.clear_button = Button(label="clear runs", name="clear", width=100, align="end")
+        self.heats = [Heatmap("heatmap"), Heatmap("heatmap-2")]
+        self.traces = trace_figures()
+        self.slots = [self._slot(RUN_COLORS[k]) for k in range(MAX_RUNS)]
+        self.runs_div = Div(name="runs", width=560, text="<i>click a cell: it runs on MuJoCo C here</i>")
+        self.video_div = Div(name="video", width=340)
+        self.message = Div(name="message", width=560, styles={"color": "#b00020"})
+        self.state = Div(name="state", visible=False)
+        self.state.js_on_change("text", CustomJS(code="window.history.replaceState(null, '', cb_obj.text)"))
+        for k, heat in enumerate(self.heats):
+            heat.fig.on_event(Tap, functools.partial(self.on_tap, k))
+            heat.fig.on_event(RangesUpdate, functools.partial(self.on_range, k))
+        self.map_select.on_change("value", lambda _a, _o, new: self.set_mode(new))
+        self.variable_select.on_change("value", lambda _a, _o, new: self.set_variable(new))
+        self.clear_button.on_click(self.clear)
+        self.controls = row(self.map_select, self.variable_select, self.clear_button)
+        left = column(Div(text="", name="title"), self.controls, row(*[h.fig for h in self.heats]), self.message)
+        right = column(self.runs_div, self.video_div, *self.traces.values())
+        doc.add_root(column(left, row(right), self.state))
+        doc.title = "spong_mj explorer"
+        self.set_mode(self.mode, keep_picks=True)
+        for idx in view.cells[:MAX_RUNS]:
+            self.request(self.primary, dict(zip(self.primary.axes, idx)))
+
+    # --- what is shown ----------------------------------------------------------------------------------------
+
+    @property
+    def primary(self) -> Map:
+        return self.maps[0] if self.mode in ("side", "diff") else self.maps[int(self.mode)]
+
+    def shown(self) -> list[Map]:
+        return self.maps[:2] if self.mode == "side" else [self.primary]
+
+    def _slot(self, color: str):
+        from bokeh.models import ColumnDataSource
+
+        from spong_mj.explorer.figures import TRACES
+
+        source = ColumnDataSource({"t": [], "q1": [], "q2": [], "tau": [], "energy": [], "mode": []})
+        for name, _, keys in TRACES:
+            for k, dash in zip(keys, ("solid", "dashed")):
+                self.traces[name].line("t", k, source=source, color=color, line_dash=dash, line_width=1.6)
+        return source
+
+    def set_mode(self, mode: str, keep_picks: bool = False) -> None:
+        self.mode = mode
+        variables = [v for v in self.primary.variables if all(v in m.variables for m in self.maps[:2])] \
+            if mode in ("side", "diff") else list(self.primary.variables)
+        if self.variable not in variables:
+            self.variable = self.primary.default_variable() if self.primary.default_variable() in variables \
+                else variables[0]
+        self.variable_select.options = [(v, label(v)) for v in variables]
+        self.variable_select.value = self.variable
+        if not keep_picks:
+            self.picks = {}
+        slices = [self._slice_select(a) for a in self.primary.slice_axes() if len(self.primary.coords(a)) > 1]
+        self.controls.children = [self.map_select, self.variable_select, *slices, self.clear_button]
+        self.heats[1].fig.visible = mode == "side"
+        self.doc.select_one({"name": "title"}).text = "<br>".join(html.escape(heading(m)) for m in self.shown())
+        self.draw()
+
+    def _slice_select(self, axis: str) -> Select:
+        values = self.primary.coords(axis)
+        k = int(self.picks.get(axis, 0))
+        select = Select(title=axis, value=str(k), options=[(str(i), f"{v:g}") for i, v in enumerate(values)],
+                        width=90, name=f"slice-{axis}")
+        select.on_change("value", lambda _a, _o, new, axis=axis: self.set_pick(axis, int(new)))
+        return select
+
+    def set_variable(self, variable: str) -> None:
+        self.variable = variable
+        self.draw(reset_range=False)
+
+    def set_pick(self, axis: str, k: int) -> None:
+        self.picks[axis] = k
+        self.draw(reset_range=False)
+
+    def draw(self, reset_range: bool = True, only: int | None = None, ranges=None) -> None:
+        """Draw the heatmap(s) of the variable under the slice: the window in view, coarsened where large."""
+        self.message.text = ""
+        if self.mode == "diff":
+            a, b = self.maps[:2]
+            try:
+                y, x, values = difference(a, b, self.variable, self.picks)
+            except InputError as error:
+                self.message.text = html.escape(str(error))
+                return
+            win = window(values.shape, *(ranges or (None, None)))
+            off = disagreeing(a, b, self.picks)
+            columns = {self.variable: plane(a, self.variable, self.picks)[2]}
+            title = (f"{b.name} − {a.name}, {label(self.variable)}: {int(off.sum())} of {off.size} cells disagree on"
+                     " capture (x)")
+            self.heats[0].show(a, y, x, values, win, variable=self.variable, columns=columns, diverged=None,
+                               title=title, diff=True, reset_range=reset_range)
+            iy, ix = np.nonzero(win.take(off) if win.step > 1 else off[win.y0:win.y1, win.x0:win.x1])
+            pts = [self.heats[0].page_point(a, y, x, win.y0 + i * win.step, win.x0 + j * win.step)
+                   for i, j in zip(iy[:MAX_MARKED], ix[:MAX_MARKED])]
+            self.heats[0].mark_disagreeing(pts)
+        else:
+            for k, m in enumerate(self.shown()):
+                if only is not None and k != only:
+                    continue
+                y, x, values = plane(m, self.variable, self.picks)
+                win = window(values.shape, *(ranges or (None, None)))
+                columns = {}
+                for v in m.variables:
+                    other = plane(m, v, self.picks)
+                    if other[2].shape == values.shape:
+                        columns[v] = other[2]
+                coarse = f"; every {win.step}th cell shown: zoom in for all" if win.step > 1 else ""
+                self.heats[k].show(m, y, x, values, win, variable=self.variable, columns=columns,
+                                   diverged=diverged(m, self.picks), title=f"{m.name}: {label(self.variable)}{coarse}",
+                                   reset_range=reset_range)
+                self.heats[k].mark_disagreeing([])
+        self.mark_runs()
+        self.update_url()
+
+    def on_range(self, k: int, event) -> None:
+        """A zoom or pan ended: send the finer cells of a big map's window."""
+        m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
+        y, x = plane_axes(m, m.ds[self.variable].dims)
+        n = len(m.coords(y)) * len(m.coords(x))
+        if n <= MAX_VIEW_CELLS or None in (event.x0, event.x1, event.y0, event.y1):
+            return
+        (cy, wy), (cx, wx) = grid(m.coords(y)), grid(m.coords(x))
+        rows = ((event.y0 - cy) / wy, (event.y1 - cy) / wy)
+        cols = ((event.x0 - cx) / wx, (event.x1 - cx) / wx)
+        self.draw(reset_range=False, only=k, ranges=(rows, cols))
+
+    # --- clicks and runs --------------------------------------------------------------------------------------
+
+    def on_tap(self, k: int, event) -> None:
+        m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
+        y, x = plane_axes(m, m.ds[self.variable].dims)
+        iy, ix = nearest(m.coords(y), event.y), nearest(m.coords(x), event.x)
+        if iy is None or ix is None:
+            return
+        index = {a: int(self.picks.get(a, 0)) for a in m.axes}
+        index[y], index[x] = iy, ix
+        self.request(m, index)
+        if self.mode == "diff":
+            self.request(self.maps[1], index)
+
+    def request(self, m: Map, index: dict) -> None:
+        why = refusal(m)
+        if why:
+            self.message.text = html.escape(why)
+            return
+        try:
+            future = self.runner.submit_run(m.name, index)
+        except InputError as error:
+            self.message.text = html.escape(str(error))
+            return
+        self.message.text = "running " + html.escape(", ".join(f"{a} = {m.coords(a)[i]:g}" for a, i in index.items()))
+
+        async def wait():
+            try:
+                run = await asyncio.wrap_future(future)
+            except Exception as error:  # noqa: BLE001 (a failed run is shown, the page stays)
+                self.doc.add_next_tick_callback(functools.partial(self.show_message, f"the run failed: {error}"))
+                return
+            self.doc.add_next_tick_callback(functools.partial(self.show_run, run))
+
+        from bokeh.document import without_document_lock
+
+        self.doc.add_next_tick_callback(without_document_lock(wait))
+
+    def show_message(self, text: str) -> None:
+        self.message.text = html.escape(text)
+
+    def show_run(self, run: CellRun) -> None:
+        self.message.text = ""
+        self.runs = [r for r in self.runs if (r.map, r.index) != (run.map, run.index)] + [run]
+        self.runs = self.runs[-MAX_RUNS:]
+        for slot, r in zip(self.slots, self.runs + [None] * MAX_RUNS):
+            slot.data = dict(r.samples) if r is not None else {k: [] for k in slot.data}
+        t = run.samples["t"]
+        self.traces["angles"].x_range.update(start=float(t[0]), end=float(t[-1]))
+        rows = []
+        for k, r in enumerate(self.runs):
+            gains = ", ".join(f"{a} = {v:g}" for a, v in r.cell.items())
+            rows.append(f"<tr><td style='color:{RUN_COLORS[k]};font-size:18px'>■</td><td><b>{html.escape(r.map)}</b>"
+                        f" {html.escape(gains)}<br>{html.escape(r.map_verdict)}<br>{html.escape(r.run_verdict)}"
+                        "</td></tr>")
+        values = ", ".join(f"{label(v)} {val:.4g}" for v, val in run.values.items())
+        self.runs_div.text = (f"<table>{''.join(rows)}</table><small>map values of the last cell: {html.escape(values)}"
+                              "; q1 solid, q2 dashed</small>")
+        self.mark_runs()
+        self.update_url()
+        self.video_div.text = f"<i>rendering the video of {html.escape(', '.join(f'{a} = {v:g}' for a, v in run.cell.items()))} …</i>"
+        try:
+            future = self.runner.submit_video(run)
+        except InputError as error:
+            self.video_div.text = f"<i>{html.escape(str(error))}</i>"
+            return
+
+        async def wait():
+            try:
+                url = await asyncio.wrap_future(future)
+            except Exception as error:  # noqa: BLE001
+                self.doc.add_next_tick_callback(functools.partial(self.show_video, run, None, str(error)))
+                return
+            self.doc.add_next_tick_callback(functools.partial(self.show_video, run, url, ""))
+
+        from bokeh.document import without_document_lock
+
+        self.doc.add_next_tick_callback(without_document_lock(wait))
+
+    def show_video(self, run: CellRun, url: str | None, error: str) -> None:
+        if not self.runs or (self.runs[-1].map, self.runs[-1].index) != (run.map, run.index):
+            return  # a later click's video is on its way
+        if url is None:
+            self.video_div.text = f"<i>no video: {html.escape(error)}</i>"
+            return
+        cell = ", ".join(f"{a} = {v:g}" for a, v in run.cell.items())
+        self.video_div.text = (f"<video controls autoplay muted loop playsinline width='320' src='{url}'></video>"
+                               f"<br><small>{html.escape(run.map)}: {html.escape(cell)}</small>")
+
+    def mark_runs(self) -> None:
+        for k, heat in enumerate(self.heats):
+            m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
+            y, x = plane_axes(m, m.ds[self.variable].dims)
+            pts = []
+            for j, r in enumerate(self.runs):
+                idx = dict(zip(self.maps_by_name(r.map).axes, r.index))
+                if r.map == m.name and all(idx.get(a, 0) == self.picks.get(a, 0) for a in m.axes if a not in (y, x)):
+                    px, py = heat.page_point(m, y, x, idx[y], idx[x])
+                    pts.append((px, py, RUN_COLORS[j]))
+            heat.mark_clicked(pts)
+
+    def maps_by_name(self, name: str) -> Map:
+        return next(m for m in self.maps if m.name == name)
+
+    def clear(self) -> None:
+        self.runs = []
+        for slot in self.slots:
+            slot.data = {k: [] for k in slot.data}
+        self.runs_div.text = "<i>click a cell: it runs on MuJoCo C here</i>"
+        self.video_div.text = ""
+        self.mark_runs()
+        self.update_url()
+
+    def update_url(self) -> None:
+        cells = tuple(r.index for r in self.runs if r.map == self.primary.name)
+        picks = tuple((a, int(k)) for a, k in self.picks.items())
+        self.state.text = View(self.mode, self.variable, picks, cells).query()

@@ -1,0 +1,158 @@
+"""`explore(maps)`: serve the explorer's page on a local port, from a notebook (a background thread) or the
+command (the calling thread, until Ctrl-C).
+
+The server is Bokeh's (tornado): it serves the page, Bokeh's own scripts from the installed bokeh package and
+its websocket, nothing else: no file route, no path from the browser.  Requests are bounded (body and
+websocket message sizes; runs and videos in flight, `spong_mj.explorer.cells`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import signal
+import threading
+from typing import Sequence
+
+from spong_mj.core.errors import InputError
+from spong_mj.core.options import Option, check_keywords, declare
+from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.views import Map, open_maps, view_from_query
+
+MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
+MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
+
+
+class Explorer:
+    """A running explorer: its `url`, `stop()`; in a notebook it shows the page inline (an iframe)."""
+
+    def __init__(self, maps: list[Map], *, host: str, port: int, video: bool):
+        from bokeh.server.util import bind_sockets
+
+        self.maps = maps
+        try:
+            self._sockets, self.port = bind_sockets(host, port)
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                raise InputError(f"port {port} on {host} is busy (another program listens there); 0 picks a free one",
+                                 options=("port",)) from None
+            raise InputError(f"cannot listen on {host}:{port}: {error.strerror or error}", options=("host",)) from None
+        self.host = host
+        self.url = f"http://{host if ':' not in host else f'[{host}]'}:{self.port}/"
+        self.runner = CellRunner(maps, video=video)
+        self._server = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+
+    def _make_server(self):
+        from bokeh.application import Application
+        from bokeh.application.handlers.function import FunctionHandler
+        from bokeh.server.server import BaseServer
+        from bokeh.server.tornado import BokehTornado
+        from tornado.httpserver import HTTPServer
+        from tornado.ioloop import IOLoop
+
+        from spong_mj.explorer.page import MAX_RUNS, Page
+
+        def make_document(doc) -> None:
+            arguments = doc.session_context.request.arguments if doc.session_context else {}
+            Page(doc, self.maps, self.runner, view_from_query(arguments, self.maps, MAX_RUNS))
+
+        origins = {f"{self.host}:{self.port}", f"localhost:{self.port}", f"127.0.0.1:{self.port}"}
+        app = BokehTornado({"/": Application(FunctionHandler(make_document))}, extra_websocket_origins=sorted(origins),
+                           websocket_max_message_size_bytes=MAX_MESSAGE_BYTES)
+        http = HTTPServer(app, max_body_size=MAX_BODY_BYTES, max_buffer_size=MAX_BODY_BYTES)
+        http.add_sockets(self._sockets)
+        self._server = BaseServer(IOLoop.current(), app, http)
+        self._server.start()
+        self.runner.prime()
+
+    def serve_forever(self, ready=lambda explorer: None) -> None:
+        """Serve on the calling (main) thread until Ctrl-C or SIGTERM, then stop cleanly and raise
+        KeyboardInterrupt (the signal handlers are the loop's while it serves, restored after); ready(self) is
+        called once it listens."""
+        self._loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(self._loop)
+        stopped = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._loop.add_signal_handler(sig, lambda: (stopped.append(True), self._loop.stop()))
+        try:
+            self._make_server()
+            ready(self)
+            self._loop.run_forever()
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._loop.remove_signal_handler(sig)
+            self._shutdown()
+        if stopped:
+            raise KeyboardInterrupt
+
+    def start(self) -> "Explorer":
+        """Serve on a background thread (a notebook's way); returns at once with the server listening."""
+        ready = threading.Event()
+
+        def serve():
+            self._loop = asyncio.new_event_loop()
+            asyncio.set_event_loop(self._loop)
+            self._make_server()
+            ready.set()
+            try:
+                self._loop.run_forever()
+            finally:
+                self._shutdown()
+
+        self._thread = threading.Thread(target=serve, name="spong_mj-explorer", daemon=True)
+        self._thread.start()
+        ready.wait(30)
+        return self
+
+    def _shutdown(self) -> None:
+        if self._server is not None:
+            self._server.stop()
+            self._server.unlisten()
+            self._server = None
+        self.runner.close()
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.close()
+
+    def stop(self) -> None:
+        """Stop serving (the page's tabs lose their connection)."""
+        if self._loop is not None and self._thread is not None:
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(10)
+            self._thread = None
+
+    def _repr_html_(self) -> str:
+        return f'<iframe src="{self.url}" width="100%" height="1000" style="border:0"></iframe>' \
+               f'<p><a href="{self.url}" target="_blank">{self.url}</a></p>'
+
+    def __repr__(self) -> str:
+        return f"Explorer({', '.join(m.name for m in self.maps)} at {self.url})"
+
+
+@declare(
+    host=Option("address to listen on (127.0.0.1: this machine only)", kind="text"),
+    port=Option("port to listen on (0: a free one, printed)", kind="whole", minimum=0, maximum=65535),
+    video=Option("render a video of each clicked cell (off-screen, on a worker thread)", kind="switch", cli=False),
+)
+def explore(maps, *, host: str = "127.0.0.1", port: int = 0, video: bool = True) -> Explorer:
+    """Explore gain maps (or score maps) in the browser: returns a running `Explorer` (its `url`; a notebook
+    shows the page inline).  maps: a path or Dataset (gain_map, open_map), or a sequence of them (two: side by
+    side or their difference).  A map that cannot be read is refused before the server starts."""
+    values = check_keywords(explore, "explore", port=port)
+    if not isinstance(host, str) or not host:
+        raise InputError(f"host must be an address (text), got {host!r}", options=("host",), context="explore")
+    return Explorer(open_maps(as_sources(maps)), host=host, port=values["port"], video=bool(video)).start()
+
+
+def as_sources(maps) -> list:
+    """One map or a sequence of maps as a list."""
+    if isinstance(maps, (list, tuple)):
+        return list(maps)
+    return [maps]
+
+
+def serve(sources: Sequence, *, host: str, port: int, video: bool, ready=lambda explorer: None) -> None:
+    """The command's way: open the maps, listen, call ready(explorer), serve until Ctrl-C."""
+    explorer = Explorer(open_maps(list(sources)), host=host, port=port, video=video)
+    explorer.serve_forever(ready)

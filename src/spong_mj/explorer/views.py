@@ -1,0 +1,290 @@
+"""What the explorer shows of a map, in NumPy: its variables, the plane of one variable under the chosen
+slice, a coarsened window of a big plane, the cell under a point, two maps' difference and the view in a URL.
+
+Nothing here knows the browser: the page (`spong_mj.explorer.page`) and the static export draw what these
+functions return, and the tests check them without a browser.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+from typing import Mapping, Sequence
+from urllib.parse import parse_qs, urlencode
+
+import numpy as np
+
+from spong_mj.core.errors import InputError
+from spong_mj.maps.files import map_axes, open_map
+from spong_mj.viz.labels import GAIN_UNITS, gain_marks
+
+MAX_VIEW_CELLS = 250_000  # cells the server sends for one view of a plane; a larger window is coarsened
+# the gain map's variables as the page names them, with their units
+LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
+          "final_error": ("final angle error", "rad"), "peak_torque": ("peak |τ|", "N m"),
+          "peak_energy": ("peak energy", "J"), "n_captures": ("captures", ""), "status": ("status", ""),
+          "robust_fraction": ("fraction of plants captured", "")}
+
+
+@dataclasses.dataclass(frozen=True)
+class Map:
+    """A map the explorer serves: its name (the file's stem, or 'map N'), its Dataset, its axes in order and
+    the variables it can show (numeric data variables over its leading axes)."""
+
+    name: str
+    ds: object
+    axes: tuple[str, ...]
+    variables: tuple[str, ...]
+
+    @property
+    def score_map(self) -> bool:
+        return self.ds.attrs.get("kind") == "score map"
+
+    def coords(self, axis: str) -> np.ndarray:
+        return np.asarray(self.ds[axis].values, float)
+
+    def default_variable(self) -> str:
+        for name in ("robust_fraction", "t_capture", self.ds.attrs.get("score"), "performance"):
+            if name in self.variables:
+                return name
+        return self.variables[0]
+
+    def slice_axes(self) -> tuple[str, ...]:
+        """The axes a selector picks a value of: all but the heatmap's two (those of more than one value)."""
+        return tuple(a for a in self.axes if a not in plane_axes(self, self.axes))
+
+
+def as_map(source, index: int = 0) -> Map:
+    """A Map from a path (opened, refused in one line if it is not a map) or a Dataset of gain_map / open_map."""
+    if isinstance(source, (str, os.PathLike)):
+        ds, name = open_map(source), Path(source).stem
+    elif hasattr(source, "attrs") and hasattr(source, "data_vars") and "axes" in source.attrs:
+        ds, name = source, f"map {index + 1}"
+    else:
+        raise InputError(f"explore: expected a map file or a map Dataset (gain_map, open_map), got {source!r:.60}")
+    axes = tuple(map_axes(ds))
+    variables = tuple(k for k in ds.data_vars if ds[k].dtype.kind in "biuf" and ds[k].dims == axes[:ds[k].ndim]
+                      and ds[k].ndim >= 1)
+    if not variables:
+        raise InputError(f"explore: {name} has no numeric variables over its axes to show")
+    return Map(name, ds, axes, variables)
+
+
+def open_maps(sources: Sequence) -> list[Map]:
+    """Maps from paths or Datasets, names made unique (a second 'default_pfl1' becomes 'default_pfl1 (2)')."""
+    if not sources:
+        raise InputError("explore: name at least one map")
+    maps, seen = [], {}
+    for i, source in enumerate(sources):
+        m = as_map(source, i)
+        seen[m.name] = seen.get(m.name, 0) + 1
+        maps.append(m if seen[m.name] == 1 else dataclasses.replace(m, name=f"{m.name} ({seen[m.name]})"))
+    return maps
+
+
+def label(variable: str) -> str:
+    """'time to capture [s]'; a score map's variable by its name."""
+    text, unit = LABELS.get(variable, (variable.replace("_", " "), ""))
+    return f"{text} [{unit}]" if unit else text
+
+
+def axis_label(axis: str) -> str:
+    unit = GAIN_UNITS.get(axis, "")
+    if axis in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2"):
+        unit = "x nominal"
+    return f"{axis} [{unit}]" if unit and unit != "-" else axis
+
+
+def plane_axes(m: Map, dims: Sequence[str]) -> tuple[str, str]:
+    """(y, x): the first two of `dims` with more than one value (padded with the others), as plot_map draws
+    them (the first axis up, the second across)."""
+    many = [d for d in dims if len(m.coords(d)) > 1]
+    picked = (many + [d for d in dims if d not in many])[:2]
+    if len(picked) == 1:
+        return picked[0], picked[0]
+    return picked[0], picked[1]
+
+
+def uniform(values: np.ndarray) -> bool:
+    """Whether axis values are evenly spaced and increasing (drawn at their values; else at their indices)."""
+    return len(values) < 2 or (np.diff(values) > 0).all() and np.allclose(np.diff(values), values[1] - values[0],
+                                                                          rtol=1e-6, atol=0)
+
+
+def grid(values: np.ndarray) -> tuple[float, float]:
+    """(centre of cell 0, cell width) of an axis on the page: its values where uniform, else its indices."""
+    if len(values) == 1:
+        return float(values[0]), 1.0
+    if uniform(values):
+        return float(values[0]), float(values[1] - values[0])
+    return 0.0, 1.0
+
+
+def plane(m: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
+    """(y axis, x axis, values (ny, nx) as float64) of `variable` where the other axes take the indices
+    `picks` (default 0).  captured: 0 or 1; t_capture: NaN where not captured, as in the PNG."""
+    if variable not in m.variables:
+        raise InputError(f"explore: {m.name} has no variable {variable!r}; allowed: {', '.join(m.variables)}")
+    da = m.ds[variable]
+    dims = da.dims
+    y, x = plane_axes(m, dims)
+    index = tuple(slice(None) if d in (y, x) else int(picks.get(d, 0)) for d in dims)
+    values = np.asarray(da.values[index], float)
+    if y == x:
+        values = values[:, None] if len(m.coords(y)) > 1 else values.reshape(1, 1)
+    elif dims.index(y) > dims.index(x):
+        values = values.T
+    if variable == "t_capture" and "captured" in m.variables:
+        values = np.where(plane(m, "captured", picks)[2] > 0, values, np.nan)
+    return y, x, values
+
+
+def diverged(m: Map, picks: Mapping[str, int]) -> np.ndarray | None:
+    """Cells of the plane whose run diverged or met a non-finite torque (None: a map without status)."""
+    if "status" not in m.variables:
+        return None
+    codes = {name: int(code) for code, name in m.ds.attrs.get("status_codes", {"0": "completed"}).items()}
+    return plane(m, "status", picks)[2] != codes.get("completed", 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Window:
+    """A coarsened window of a plane: rows y0:y1:step, columns x0:x1:step of the full grid."""
+
+    y0: int
+    y1: int
+    x0: int
+    x1: int
+    step: int
+
+    def take(self, values: np.ndarray) -> np.ndarray:
+        return values[self.y0:self.y1:self.step, self.x0:self.x1:self.step]
+
+
+def window(shape: tuple[int, int], rows: tuple[float, float] | None = None, cols: tuple[float, float] | None = None,
+           max_cells: int = MAX_VIEW_CELLS) -> Window:
+    """The cells of a (ny, nx) plane inside index ranges rows, cols (None: all), every step-th cell along each
+    axis so that at most max_cells are sent (step 1 where the window is small enough)."""
+    ny, nx = shape
+
+    def span(r, n):
+        if r is None:
+            return 0, n
+        lo, hi = max(0, int(math.floor(min(r)))), min(n, int(math.ceil(max(r))) + 1)
+        return (lo, hi) if hi > lo else (min(lo, n - 1), min(lo, n - 1) + 1)
+
+    y0, y1 = span(rows, ny)
+    x0, x1 = span(cols, nx)
+    step = max(1, math.ceil(math.sqrt((y1 - y0) * (x1 - x0) / max_cells)))
+    return Window(y0, y1, x0, x1, step)
+
+
+def nearest(values: np.ndarray, point: float) -> int | None:
+    """The index of the cell of an axis holding page coordinate `point` (None: outside the axis)."""
+    centre, width = grid(values)
+    k = round((point - centre) / width)
+    return k if 0 <= k < len(values) else None
+
+
+def cell_values(m: Map, index: Mapping[str, int]) -> dict[str, float]:
+    """The axis values of a cell (every axis of the map) from its indices."""
+    return {a: float(m.coords(a)[int(index[a])]) for a in m.axes}
+
+
+def cell_record(m: Map, index: Mapping[str, int]) -> dict[str, float]:
+    """Every variable of the map at a cell."""
+    out = {}
+    for v in m.variables:
+        da = m.ds[v]
+        out[v] = float(np.asarray(da.values[tuple(int(index[d]) for d in da.dims)]))
+    return out
+
+
+def check_index(m: Map, index: Mapping[str, int]) -> dict[str, int]:
+    """A cell's indices, every axis given and inside the map (else InputError): the page asks only for these."""
+    out = {}
+    for a in m.axes:
+        k = index.get(a)
+        n = len(m.coords(a))
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= int(k) < n:
+            raise InputError(f"explore: cell index {a} = {k!r} outside the map {m.name} (0..{n - 1})")
+        out[a] = int(k)
+    return out
+
+
+def same_axes(a: Map, b: Map) -> bool:
+    return a.axes == b.axes and all(np.array_equal(a.coords(k), b.coords(k)) for k in a.axes)
+
+
+def difference(a: Map, b: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
+    """(y, x, b - a) of a variable both maps have, on the same axes (else InputError); captured: -1, 0, 1."""
+    if not same_axes(a, b):
+        raise InputError(f"explore: {a.name} and {b.name} have different axes; their difference needs the same")
+    if variable not in b.variables:
+        raise InputError(f"explore: {b.name} has no variable {variable!r}")
+    y, x, va = plane(a, variable, picks)
+    return y, x, plane(b, variable, picks)[2] - va
+
+
+def disagreeing(a: Map, b: Map, picks: Mapping[str, int]) -> np.ndarray:
+    """Cells of the plane where the two maps' capture verdicts differ (robust maps: their captured share)."""
+    variable = "robust_fraction" if "robust_fraction" in a.variables else "captured"
+    if variable not in a.variables or variable not in b.variables:
+        return np.zeros(plane(a, a.variables[0], picks)[2].shape, bool)
+    return plane(a, variable, picks)[2] != plane(b, variable, picks)[2]
+
+
+def marks(m: Map) -> list[tuple[str, list[tuple[float, float]], str]]:
+    """The paper's and the documented gains that lie on a Sigma1 (kp, kd) map: (label, [(kp, kd)], colour)."""
+    return gain_marks(m.ds) if not m.score_map else []
+
+
+# --- the view in a URL ---------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class View:
+    """What the page shows: map (an index, or 'side' / 'diff' with two maps), variable, the slice's indices,
+    the clicked cells' indices (each a tuple over the map's axes, oldest first)."""
+
+    map: str = "0"
+    variable: str | None = None
+    picks: tuple[tuple[str, int], ...] = ()
+    cells: tuple[tuple[int, ...], ...] = ()
+
+    def query(self) -> str:
+        """The URL's query string of this view ('?map=0&var=t_capture&at=m2:1&cell=6,14')."""
+        items = [("map", self.map)] + ([("var", self.variable)] if self.variable else [])
+        items += [("at", f"{a}:{k}") for a, k in self.picks]
+        items += [("cell", ",".join(map(str, c))) for c in self.cells]
+        return "?" + urlencode(items)
+
+
+def view_from_query(arguments: Mapping[str, Sequence], maps: Sequence[Map], max_cells: int) -> View:
+    """The view a URL asks for (Bokeh's request arguments or parse_qs of a query), keeping only what names
+    the served maps' variables, axes and cells: anything else is dropped, never read as a path."""
+    def text(values) -> list[str]:
+        return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
+
+    modes = [str(i) for i in range(len(maps))] + (["side", "diff"] if len(maps) > 1 else [])
+    which = next((v for v in text(arguments.get("map", [])) if v in modes), "0")
+    first = maps[0 if which in ("side", "diff") else int(which)]
+    variable = next((v for v in text(arguments.get("var", [])) if v in first.variables), None)
+    picks = []
+    for item in text(arguments.get("at", [])):
+        axis, _, k = item.partition(":")
+        if axis in first.axes and k.isdigit() and int(k) < len(first.coords(axis)):
+            picks.append((axis, int(k)))
+    cells = []
+    for item in text(arguments.get("cell", []))[:max_cells]:
+        parts = item.split(",")
+        if len(parts) == len(first.axes) and all(p.isdigit() for p in parts):
+            idx = tuple(int(p) for p in parts)
+            if all(k < len(first.coords(a)) for a, k in zip(first.axes, idx)):
+                cells.append(idx)
+    return View(which, variable, tuple(picks), tuple(cells))
+
+
+def parse_query(query: str) -> dict[str, list[str]]:
+    return parse_qs(query.lstrip("?"))
