@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: map test test-fast docs validate figures scores basin robustness results clean-venv
+.PHONY: map test browser test-fast docs validate figures scores basin robustness results clean-venv
 
 # uv installs in about a third of pip's time (the same versions: both take the newest the pins allow);
 # pip where uv cannot be had
@@ -20,8 +20,16 @@ map: $(BIN)/.spong_mj-installed
 # the tests on every core, at most 8 processes (pytest-xdist), a module per process at a time (--dist loadscope:
 # its fixtures are built once, not again each time the process comes back to it); one test:
 # .venv/bin/python -m pytest PATH::NAME
-test: $(BIN)/.spong_mj-installed
+test: $(BIN)/.spong_mj-installed browser
 	$(BIN)/python -m pytest -n auto --maxprocesses 8 --dist loadscope
+
+# the explorer's browser tests (tests/explorer, slow) drive Debian's chromium headless through its chromedriver:
+# installed here where missing, as root with apt-get (CI's case); elsewhere a line says what to install
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
+	  echo "make test: the browser tests need Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)"
 
 # the tests but the slow ones (marked `slow`: subprocesses, several processes, videos, big compiles): minutes
 test-fast: $(BIN)/.spong_mj-installed

@@ -20,6 +20,7 @@ nav:
       - One closed loop: simulate.md
       - Figures: figures.md
       - Gain maps: maps.md
+      - Exploring a map: explore.md
       - Studies: studies.md
       - Scores: scores.md
       - Tuning: tuning.md

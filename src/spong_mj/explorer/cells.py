@@ -16,7 +16,6 @@ import numpy as np
 
 from spong_mj.core.errors import InputError
 from spong_mj.explorer.views import Map, cell_record, cell_values, check_index
-from spong_mj.maps.analysis import simulate_cell, verdict_text
 
 MAX_PLOT_SAMPLES = 5000  # samples of a run sent to the page (every k-th of the run's)
 VIDEO_SIZE = (320, 240)  # a preview: `python -m spong_mj.render --from-sweep MAP --cell ...` draws the full one
@@ -120,6 +119,8 @@ class CellRunner:
             if key in self._cache:
                 self._cache.move_to_end(key)
                 return self._cache[key]
+        from spong_mj.maps.analysis import simulate_cell, verdict_text  # JAX and MuJoCo: not before the first run
+
         if name not in self._configs:
             self._prime()
         cell = cell_values(m, index)

@@ -81,7 +81,7 @@ class Page:
         self.controls = row(self.map_select, self.variable_select, self.clear_button)
         left = column(Div(text="", name="title"), self.controls, row(*[h.fig for h in self.heats]), self.message)
         right = column(self.runs_div, self.video_div, *self.traces.values())
-        doc.add_root(column(left, row(right), self.state))
+        doc.add_root(column(row(left, right), self.state))
         doc.title = "spong_mj explorer"
         self.set_mode(self.mode, keep_picks=True)
         for idx in view.cells[:MAX_RUNS]:

@@ -165,14 +165,14 @@ class Window:
 
 def window(shape: tuple[int, int], rows: tuple[float, float] | None = None, cols: tuple[float, float] | None = None,
            max_cells: int = MAX_VIEW_CELLS) -> Window:
-    """The cells of a (ny, nx) plane inside index ranges rows, cols (None: all), every step-th cell along each
-    axis so that at most max_cells are sent (step 1 where the window is small enough)."""
+    """The cells of a (ny, nx) plane in sight of index ranges rows, cols (None: all; cell k spans k +- 0.5), every
+    step-th cell along each axis so that at most max_cells are sent (step 1 where the window is small enough)."""
     ny, nx = shape
 
     def span(r, n):
         if r is None:
             return 0, n
-        lo, hi = max(0, int(math.floor(min(r)))), min(n, int(math.ceil(max(r))) + 1)
+        lo, hi = max(0, int(math.floor(min(r) + 0.5))), min(n, int(math.ceil(max(r) - 0.5)) + 1)  # cells in sight
         return (lo, hi) if hi > lo else (min(lo, n - 1), min(lo, n - 1) + 1)
 
     y0, y1 = span(rows, ny)

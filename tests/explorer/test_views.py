@@ -1,0 +1,184 @@
+"""The explorer without a browser: what a map's page holds (a plain Bokeh document), big maps coarsened and
+refined on zoom, two maps side by side and their difference, the URL's view, the refusals, the bounds on work
+in flight, and a server that serves nothing but the page."""
+
+import socket
+import threading
+import types
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bokeh.document import Document
+
+from spong_mj.core.errors import InputError
+from spong_mj.explorer import cells as cells_module
+from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.page import Page
+from spong_mj.explorer.static import chosen_cells
+from spong_mj.explorer.views import MAX_VIEW_CELLS, View, as_map, open_maps, parse_query, plane, view_from_query
+from spong_mj.maps.files import map_dataset, open_map
+
+ROOT = Path(__file__).parents[2]
+MAP = ROOT / "sweeps" / "reference" / "default_pfl1.npz"
+ROBUST = ROOT / "sweeps" / "robust_pfl1.npz"
+
+
+def page(maps, view=View()):
+    maps = open_maps(maps)
+    return Page(Document(), maps, CellRunner(maps, video=False), view)
+
+
+def shown(heat) -> np.ndarray:
+    return np.asarray(heat.source.data["image"][0], float)
+
+
+def test_the_page_holds_the_plane_of_the_chosen_variable_under_the_slice():
+    p = page([ROBUST])
+    m = p.maps[0]
+    assert p.variable == "robust_fraction" and [c.name for c in p.controls.children[2:4]] == ["slice-m2", "slice-I2"]
+    np.testing.assert_array_equal(shown(p.heats[0]), m.ds["robust_fraction"].values.astype(np.float32))
+    p.set_pick("m2", 2)
+    p.set_variable("peak_torque")
+    np.testing.assert_array_equal(shown(p.heats[0]), m.ds["peak_torque"].values[:, :, 2, 0])
+    # hover: every variable of the cell, the axes' values
+    data = p.heats[0].source.data
+    assert {k for k in data if k.startswith("v_")} == {f"v_{v}" for v in m.variables}
+    np.testing.assert_array_equal(data["axis_y"][0][:, 0], m.coords("kp").astype(np.float32))
+    assert p.state.text == View("0", "peak_torque", (("m2", 2),)).query()
+
+
+def big_map(n: int):
+    rng = np.random.default_rng(0)
+    captured = rng.random((n, n)) < 0.5
+    t = np.where(captured, rng.random((n, n)).astype(np.float32) * 10, np.nan).astype(np.float32)
+    meta = dict(open_map(MAP).attrs)
+    return map_dataset({"kp": np.linspace(4, 48, n), "kd": np.linspace(1, 15, n)},
+                       {"captured": captured, "t_capture": t, "status": np.zeros((n, n), np.int32)}, meta)
+
+
+def test_a_big_map_is_sent_coarsened_and_a_zoom_fetches_its_finer_cells():
+    n = 2048
+    p = page([big_map(n)])
+    values = plane(p.maps[0], "t_capture", {})[2]
+    full = shown(p.heats[0])
+    assert full.size <= MAX_VIEW_CELLS
+    step = int(np.ceil(np.sqrt(n * n / MAX_VIEW_CELLS)))
+    np.testing.assert_array_equal(full, values[::step, ::step].astype(np.float32))
+    kd, kp = p.maps[0].coords("kd"), p.maps[0].coords("kp")
+    zoom = types.SimpleNamespace(x0=kd[100], x1=kd[300], y0=kp[1000], y1=kp[1200])
+    p.on_range(0, zoom)
+    np.testing.assert_array_equal(shown(p.heats[0]), values[1000:1201, 100:301].astype(np.float32))
+
+
+def test_two_maps_side_by_side_and_their_difference_with_the_disagreeing_cells_marked():
+    a = open_map(MAP)
+    b = a.copy(deep=True)
+    flipped = [(3, 4), (10, 20), (22, 28)]
+    for i, j in flipped:
+        b["captured"].values[i, j] = ~b["captured"].values[i, j]
+    p = page([a, b], View("side", "captured"))
+    assert p.heats[1].fig.visible
+    np.testing.assert_array_equal(shown(p.heats[1]), b["captured"].values.astype(np.float32))
+    p.set_mode("diff")
+    diff = b["captured"].values.astype(float) - a["captured"].values.astype(float)
+    np.testing.assert_array_equal(shown(p.heats[0]), diff)
+    marked = sorted(zip(p.heats[0].disagree.data["y"], p.heats[0].disagree.data["x"]))
+    assert marked == sorted((a["kp"].values[i], a["kd"].values[j]) for i, j in flipped)
+    assert "3 of 667 cells disagree" in p.heats[0].fig.title.text
+
+
+def test_the_urls_view_keeps_only_the_served_maps_variables_and_cells():
+    maps = open_maps([MAP])
+    asked = parse_query("?map=/etc/passwd&var=../../secret&at=kp:99&at=kd:3&cell=999,1&cell=a,b&cell=18,14")
+    assert view_from_query(asked, maps, 4) == View("0", None, (("kd", 3),), ((18, 14),))
+    assert view_from_query({"map": [b"diff"]}, maps, 4).map == "0"  # one map: no difference
+    p = page([MAP], view_from_query(parse_query(View("0", "status").query()), maps, 4))
+    assert p.variable_select.value == "status"
+
+
+def test_bad_maps_are_refused_in_one_line_before_serving(tmp_path, command):
+    from spong_mj.explorer.server import explore
+
+    with pytest.raises(InputError, match="file not found"):
+        explore(tmp_path / "missing.npz")
+    np.savez(tmp_path / "other.npz", x=np.arange(3))
+    result = command("explore", tmp_path / "other.npz")
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "is not a spong_mj" in result.stderr
+    with pytest.raises(InputError, match="port must be a whole number in 0..65535"):
+        explore(MAP, port=70000)
+
+
+def test_a_busy_port_is_refused_in_one_line(command):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        result = command("explore", MAP, "--port", port, "--no-video")
+    assert result.returncode == 2
+    assert result.stderr == f"spong_mj.explore: error: --port {port} on 127.0.0.1 is busy (another program listens" \
+                            " there); 0 picks a free one\n"
+
+
+def test_the_server_serves_the_page_and_bokehs_scripts_only():
+    from spong_mj.explorer.server import explore
+
+    explorer = explore(MAP, video=False)
+    try:
+        def status(path: str) -> int:
+            request = urllib.request.Request(explorer.url.rstrip("/") + path)
+            try:
+                return urllib.request.urlopen(request, timeout=30).status
+            except urllib.error.HTTPError as error:
+                return error.code
+
+        assert status("/") == 200
+        assert status("/?map=/etc/passwd&var=x") == 200  # the default view: nothing read from the query
+        for path in ("/etc/passwd", "/static/../../../../etc/passwd", "/static/%2e%2e/%2e%2e/server/server.py",
+                     "/" + str(MAP), "/sweeps/reference/default_pfl1.npz", "/%2e%2e/pyproject.toml"):
+            assert status(path) in (403, 404), path
+        body = urllib.request.Request(explorer.url, data=b"x" * (1 << 20), method="POST")
+        with pytest.raises((urllib.error.HTTPError, urllib.error.URLError, ConnectionError)):
+            urllib.request.urlopen(body, timeout=30)
+    finally:
+        explorer.stop()
+
+
+def test_runs_in_flight_are_bounded_and_cells_outside_the_map_refused(monkeypatch):
+    maps = open_maps([MAP])
+    runner = CellRunner(maps, video=False)
+    release = threading.Event()
+    monkeypatch.setattr(runner, "run", lambda name, index: release.wait(30))
+    try:
+        futures = [runner.submit_run(maps[0].name, {"kp": 0, "kd": k}) for k in range(cells_module.MAX_PENDING_RUNS)]
+        with pytest.raises(InputError, match="busy: 4 runs in flight"):
+            runner.submit_run(maps[0].name, {"kp": 0, "kd": 9})
+        with pytest.raises(InputError, match="cell index kd = 29 outside the map"):
+            runner.submit_run(maps[0].name, {"kp": 0, "kd": 29})
+        with pytest.raises(InputError, match="no map named"):
+            runner.submit_run("/etc/passwd", {"kp": 0, "kd": 0})
+        release.set()
+        assert all(f.result(30) for f in futures)
+        runner.submit_run(maps[0].name, {"kp": 0, "kd": 9}).result(30)  # room again
+    finally:
+        release.set()
+        runner.close()
+
+
+def test_a_score_map_and_a_noisy_map_show_why_their_cells_do_not_run():
+    noisy = as_map(ROOT / "sweeps" / "reference" / "noisy_delayed_pfl1.npz")
+    assert "jax.random" in cells_module.refusal(noisy)
+    assert cells_module.refusal(as_map(MAP)) is None
+
+
+def test_the_static_files_cells_are_the_marked_gains_then_each_verdict_in_turn():
+    m = as_map(MAP)
+    picked = chosen_cells(m, ("kp", "kd"), 6)
+    kp, kd = m.coords("kp"), m.coords("kd")
+    assert [(kp[c["kp"]], kd[c["kd"]]) for c in picked[:3]] == [(16.0, 8.0), (20.0, 8.0), (40.0, 8.0)]
+    captured = m.ds["captured"].values
+    assert [bool(captured[c["kp"], c["kd"]]) for c in picked[3:5]] == [True, False]
+    assert len({(c["kp"], c["kd"]) for c in picked}) == len(picked) == 6
