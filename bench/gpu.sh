@@ -23,6 +23,9 @@
 #   large-mjx      [BASE] the MJX large map cold (or WARM=1) beside older code (ROUNDS pairs, default 2)
 #                  (gpu_large_mjx.sh)
 #   xla-flags      XLA GPU flags on the MJX batch's stepping (bench/gpu_mjx_profile.py) (gpu_xla_flags.sh)
+#   zarr           the 8192 x 8192 analytic Sigma1 map into a zarr store beside the same map into an .npz (the
+#                  whole command, its stepping, the peak host memory), and whether their arrays are equal
+#                  (needs the zarr, numcodecs, google_crc32c and donfig wheels in .whl/ too)
 # The set-up, before the first stage, installs the wheels once into /tmp/site (ml_dtypes into
 # /tmp/site-new, which only this code's runs see) and keeps Python's bytecode, as a user's install does (the
 # device machine sets PYTHONDONTWRITEBYTECODE=1: about 0.7 s of every command compiling modules from source).
@@ -328,6 +331,29 @@ for f in sorted(glob.glob("/tmp/run/v*.npz"))[1:]:
 PY
 }
 
+stage_zarr() {  # ZARR_N cells a side (default 8192); each command a fresh process, its peak RSS from rusage; with
+  # BASE, the older code's .npz map too
+  local n=${ZARR_N:-8192} run code
+  for run in zarr:new npz:new npz:base; do
+    code=${run#*:}; run=${run%:*}
+    [ "$code" = base ] && [ -z "${BASE:-}" ] && continue
+    rm -rf "/tmp/run/big_$code.$run" "/tmp/run/big_$code.$run.partial"
+    timed "big_${code}_$run" "$code" "/tmp/cc-zarr-$code" python3 -c 'import resource, subprocess, sys
+r = subprocess.run(sys.argv[1:]).returncode
+print("peak host memory", resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss // 1024, "MiB"); sys.exit(r)' \
+      python3 -m spong_mj.sweep --engine analytic --kp 4:48:$n --kd 1:15:$n --no-progress --out "/tmp/run/big_$code.$run"
+    grep -E "peak host memory|^wall" "/tmp/run/big_${code}_$run.log"
+  done
+  PYTHONPATH=$NEW python3 - <<'PY'
+import glob, numpy as np, spong_mj as sm
+a = sm.open_map("/tmp/run/big_new.zarr")
+for path in sorted(glob.glob("/tmp/run/big_*.npz")):
+    b = sm.open_map(path)
+    print(f"big_new.zarr vs {path}: same arrays", all(np.array_equal(a[k].values, b[k].values, equal_nan=True)
+                                                        for k in b.data_vars), "; chunks", a.attrs["chunk"], b.attrs["chunk"])
+PY
+}
+
 stages=()
 for s in "$@"; do
   if [ "$s" = quick ]; then stages+=(large accelerators); else stages+=("$s"); fi
@@ -335,6 +361,7 @@ done
 for s in "${stages[@]}"; do
   declare -F "stage_${s//-/_}" > /dev/null || { echo "unknown stage $s (bash bench/gpu.sh lists them)" >&2; exit 2; }
   case " latency first-run first-map startup drawer large-mjx " in *" $s "*) need_base "$s" ;; esac
+  [ "$s" = zarr ] && [ -n "${BASE:-}" ] && need_base "$s"
 done
 setup
 for s in "${stages[@]}"; do

@@ -96,7 +96,9 @@ def build_parser() -> Parser:
     g.add_argument("--rho", metavar="LO:HI:N", default=None, help="capture-level axis (lyapunov capture x~'Sx~ < rho)")
     add_declared(p, SweepConfig)
     p.add_argument("--out", metavar="FILE", default=None,
-                   help="result .npz (default) or .nc; if it holds this configuration's map, that map is reused")
+                   help="result .npz (default), .nc, or .zarr (a store written where the chunks are computed, by every"
+                        " process, nothing assembled in memory; the default above 4096 x 4096 cells); if it holds this"
+                        " configuration's map, that map is reused")
     p.add_argument("--force", action="store_true", default=None,
                    help="overwrite --out even if it holds the map of another configuration")
     p.add_argument("--verify", type=int, default=None, metavar="N", help="re-simulate N random cells on MuJoCo C")
@@ -198,7 +200,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         check_law_for(config.law, ("mujoco",), options=dict(config.options))
     stem = f"{preset or ('default' if not args.config else Path(args.config).stem)}_{config.law.name}"
-    out_name = f"{stem}.npz" if not args.score else f"{stem}_{args.score}.npz"
+    from spong_mj.maps.gain_map import default_suffix, map_size
+
+    out_name = f"{stem}{default_suffix(map_size(config)[0])}" if not args.score else f"{stem}_{args.score}.npz"
     out = run_values.get("out") or Path("runs") / out_name
     if args.score or any(getattr(args, k) is not None for k in SCORE_KEYS):
         from spong_mj.cli.score import run_score_map
@@ -252,32 +256,36 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
     from spong_mj.maps.analysis import summary, verify_map
     from spong_mj.maps.files import save_map
     from spong_mj.maps.gain_map import check_size, existing_map, gain_map, map_size
+    from spong_mj.maps.zarr_store import is_zarr, set_meta
 
     index, n_processes = distributed.process()
     lead = index == 0
-    out = check_writable(out, (".npz", ".nc"))
+    out = check_writable(out, (".npz", ".nc", ".zarr"))
+    zarr = is_zarr(out)  # the store is written where the chunks are computed, and is its own checkpoint
+    kept = out if zarr else Path(f"{out}.partial")
     ds = existing_map(out, config, force=force)
     progress = progress and lead
     written = [out] if ds is None or verify_n else []
     if ds is not None:
         print(f"{out} holds the map of this configuration already: reused, no cells run (--force recomputes it)")
     else:
-        check_size(*map_size(config), folder=out.parent, copies=2)  # before saying that the work starts
+        check_size(*map_size(config), folder=out.parent, copies=1 if zarr else 2, assembled=not zarr)  # before the work
         if progress:
             sys.stderr.write(f"setting up the {config.engine} engine and compiling a batch of cells"
                              " (seconds to a minute, before the progress bar) ...\n")
         bar, close = progress_bar(f"{config.law.name} map", progress)
         try:
-            ds = gain_map(config, checkpoint=Path(str(out) + ".partial"), out=out, force=True, progress=bar,
-                          log=print, compile_cache=False)  # the command's own --no-compile-cache decided it
+            ds = gain_map(config, checkpoint=None if zarr else kept, out=out, force=force if zarr else True,
+                          progress=bar, log=print, compile_cache=False)  # the command's --no-compile-cache decided it
         except KeyboardInterrupt:
             close()
             command = shlex.join(["python", "-m", "spong_mj.sweep", *(sys.argv[1:] if argv is None else argv)])
-            sys.stderr.write(f"finished chunks are kept in {out}.partial; resume with: {command}\n")
+            sys.stderr.write(f"finished chunks are kept in {kept}; resume with: {command}\n")
             raise
         close()
         if ds is None:  # a process other than process 0: its share is in the checkpoint folder
-            print(f"process {index} of {n_processes}: its chunks are done; process 0 writes {out}")
+            print(f"process {index} of {n_processes}: its chunks are done; process 0 "
+                  + (f"completes {out}" if zarr else f"writes {out}"))
             return 0
     if verify_n:
         n = min(verify_n, ds["captured"].size)
@@ -289,7 +297,7 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
         finally:
             close()
         ds.attrs["verify"] = report.as_dict()
-        save_map(ds, out)
+        set_meta(out, ds.attrs) if zarr else save_map(ds, out)
         print(f"verify: {report.agree} of {report.n} verdicts agree with MuJoCo C;"
               f" {report.disagree_on_boundary} disagreement(s) next to the success boundary,"
               f" {report.disagree_off_boundary} elsewhere")

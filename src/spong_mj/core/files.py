@@ -47,7 +47,7 @@ def check_writable(path: str | Path, suffixes: tuple[str, ...]) -> Path:
     path = Path(path)
     if path.suffix not in suffixes:
         raise InputError(f"output {path} must end in {' or '.join(suffixes)}")
-    if path.is_dir():
+    if path.is_dir() and path.suffix != ".zarr":  # a zarr store is a folder
         raise InputError(f"output {path} is a folder")
     parent = existing = path.parent
     while not existing.exists() and existing != existing.parent:
@@ -79,7 +79,16 @@ def byte_size(n_bytes: float) -> str:
 
 
 def free_memory() -> int | None:
-    """Bytes of memory available now (Linux: MemAvailable; else free pages), None where unknown."""
+    """Bytes of memory available now (Linux: MemAvailable; else free pages), None where unknown; at most
+    SPONG_MJ_MEMORY_BUDGET bytes where that is set (a per-process budget: the refusals' tests, a shared host)."""
+    available = _available_memory()
+    budget = os.environ.get("SPONG_MJ_MEMORY_BUDGET", "")
+    if budget.isdigit():
+        return int(budget) if available is None else min(available, int(budget))
+    return available
+
+
+def _available_memory() -> int | None:
     try:
         with open("/proc/meminfo") as f:
             for line in f:

@@ -24,3 +24,9 @@ def _fmt(v: object) -> str:
             return f"{v:.6g}"
         return f"{v:.3e}"
     return str(v)
+
+
+def ordinal(n: int) -> str:
+    """2 -> '2nd', 3 -> '3rd', 11 -> '11th', 22 -> '22nd'."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"

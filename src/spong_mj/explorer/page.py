@@ -18,6 +18,7 @@ from bokeh.layouts import column, row
 from bokeh.models import Button, CustomJS, Div, Select
 
 from spong_mj.core.errors import InputError
+from spong_mj.core.text import ordinal
 from spong_mj.explorer.cells import CellRun, CellRunner, refusal
 from spong_mj.explorer.figures import RUN_COLORS, Heatmap, trace_figures
 from spong_mj.explorer.views import (
@@ -172,7 +173,7 @@ class Page:
                     other = plane(m, v, self.picks)
                     if other[2].shape == values.shape:
                         columns[v] = other[2]
-                coarse = f"; every {win.step}th cell shown: zoom in for all" if win.step > 1 else ""
+                coarse = f"; every {ordinal(win.step)} cell shown: zoom in for all" if win.step > 1 else ""
                 self.heats[k].show(m, y, x, values, win, variable=self.variable, columns=columns,
                                    diverged=diverged(m, self.picks), title=f"{m.name}: {label(self.variable)}{coarse}",
                                    reset_range=reset_range)

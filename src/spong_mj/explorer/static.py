@@ -12,6 +12,7 @@ import numpy as np
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
 from spong_mj.core.options import Option, check_keywords, declare
+from spong_mj.core.text import ordinal
 from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, window
 
 MAX_STATIC_CELLS = 1_000_000  # cells a static file holds (a bigger plane is coarsened: the file stays small)
@@ -77,7 +78,7 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
     heat = Heatmap("heatmap")
     columns = {v: plane(m, v, {})[2] for v in m.variables if plane(m, v, {})[2].shape == values_.shape}
     win = window(values_.shape, max_cells=MAX_STATIC_CELLS)
-    coarse = f"; every {win.step}th cell" if win.step > 1 else ""
+    coarse = f"; every {ordinal(win.step)} cell" if win.step > 1 else ""
     heat.show(m, y, x, values_, win, variable=variable, columns=columns, diverged=diverged(m, {}),
               title=f"{m.name}: {label(variable)}{coarse}")
     figs = trace_figures()

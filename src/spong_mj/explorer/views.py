@@ -131,7 +131,7 @@ def plane(m: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np
     dims = da.dims
     y, x = plane_axes(m, dims)
     index = tuple(slice(None) if d in (y, x) else int(picks.get(d, 0)) for d in dims)
-    values = np.asarray(da.values[index], float)
+    values = np.asarray(da[index].values, float)  # only the plane is read (a zarr map: lazily)
     if y == x:
         values = values[:, None] if len(m.coords(y)) > 1 else values.reshape(1, 1)
     elif dims.index(y) > dims.index(x):

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -32,22 +33,54 @@ def gain_axis_names(ds) -> list[str]:
     return [k for k in map_axes(ds) if k not in PLANT_AXES and k != "seed"]
 
 
+SLAB_CELLS = 1 << 22  # cells a summary or a comparison reads at a time (a zarr map is read slab by slab)
+
+
+def slabs(shape: tuple[int, ...], halo: int = 0) -> Iterator[tuple[int, int, int, int]]:
+    """Row ranges a..b of the first axis of at most SLAB_CELLS cells each (at least one row), with `halo` rows
+    more on either side where the map has them: (a, b, a - halo clipped, b + halo clipped)."""
+    rows, row = (shape[0], math.prod(shape[1:])) if shape else (1, 1)
+    step = max(1, SLAB_CELLS // max(row, 1))
+    for a in range(0, rows, step):
+        b = min(rows, a + step)
+        yield a, b, max(0, a - halo), min(rows, b + halo)
+
+
+def _first_best(ds, key: str, pick, where: str | None = None) -> tuple[tuple[int, ...], float] | None:
+    """The index and value of the first cell (C order) of ds[key] that `pick` (np.argmin or np.argmax) chooses,
+    over the cells where ds[where] holds (None: none), read slab by slab."""
+    best = None
+    fill = np.inf if pick is np.argmin else -np.inf
+    shape = ds[key].shape
+    for a, b, _, _ in slabs(shape):
+        vals = np.asarray(ds[key][a:b].values, float)
+        if where is not None:
+            vals = np.where(ds[where][a:b].values, vals, fill)
+        k = int(pick(vals))
+        value = float(vals.flat[k])
+        if value == fill:
+            continue
+        better = best is None or (value < best[1] if pick is np.argmin else value > best[1])
+        if better:
+            local = np.unravel_index(k, vals.shape)
+            best = ((local[0] + a,) + tuple(int(i) for i in local[1:]), value)
+    return best
+
+
 def best_cells(ds) -> list[tuple[str, dict, float]]:
     """The fastest capture, the lowest peak torque and the most robust cell (if plants vary)."""
     names = gain_axis_names(ds)
     out = []
     if "robust_fraction" in ds:
-        frac = ds["robust_fraction"].values
-        idx = np.unravel_index(np.argmax(frac), frac.shape)
-        out.append(("most robust", {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, float(frac[idx])))
-        return out
-    cap = ds["captured"].values
-    if not cap.any():
+        idx, value = _first_best(ds, "robust_fraction", np.argmax)
+        out.append(("most robust", {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, value))
         return out
     for label, key in (("fastest capture", "t_capture"), ("lowest peak torque", "peak_torque")):
-        vals = np.where(cap, ds[key].values, np.inf)
-        idx = np.unravel_index(np.argmin(vals), vals.shape)
-        out.append((label, {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, float(vals[idx])))
+        found = _first_best(ds, key, np.argmin, where="captured")
+        if found is None:
+            return out
+        idx, value = found
+        out.append((label, {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, value))
     return out
 
 
@@ -55,18 +88,22 @@ def summary(ds) -> str:
     """A few lines: what was mapped, how much was captured, the best cells, the timing."""
     check_gain_map(ds, "summary", "; its summary: spong_mj.studies.scores.maps.score_map_summary(ds)")
     meta = ds.attrs
-    cap = ds["captured"].values
-    n = cap.size
+    n = ds["captured"].size
+    captured = diverged = bad_torque = 0
+    for a, b, _, _ in slabs(ds["captured"].shape):
+        status = ds["status"][a:b].values
+        captured += int(ds["captured"][a:b].values.sum())
+        diverged += int((status == DIVERGED).sum())
+        bad_torque += int((status == NONFINITE_TORQUE).sum())
     t = meta.get("timing", {})
     dev = meta.get("device", {})
-    bad_torque = int((ds["status"].values == NONFINITE_TORQUE).sum())
     lines = [f"{meta['description']}",
-             f"{int(cap.sum())} of {n} cells captured ({100 * cap.mean():.1f} %); "
-             f"{int((ds['status'].values == DIVERGED).sum())} diverged"
+             f"{captured} of {n} cells captured ({100 * captured / n:.1f} %); "
+             f"{diverged} diverged"
              + (f", {bad_torque} with a non-finite torque" if bad_torque else "")
              + f".  Rule: {meta['success_rule_text']}."]
     if "robust_fraction" in ds:
-        frac = ds["robust_fraction"].values
+        frac = ds["robust_fraction"].values  # over the gain cells only
         lines.append(f"robust fraction (captured share of the varied plants per gain cell): "
                      f"max {frac.max():.2f}, mean {frac.mean():.2f}")
     for label, cell, value in best_cells(ds):
@@ -210,11 +247,15 @@ def compare_maps(a, b) -> str:
             raise InputError(f"{path_a} and {path_b} have different axes: {k} has {a[k].size} values"
                              f" ({a[k].values.min():g}..{a[k].values.max():g}) vs {b[k].size}"
                              f" ({b[k].values.min():g}..{b[k].values.max():g})")
-    ca, cb = a["captured"].values, b["captured"].values
-    same = ca == cb
-    edge = [on_boundary(ca, idx, len(gain_axis_names(a))) for idx in zip(*np.nonzero(~same))]
+    agree, n, edge = 0, a["captured"].size, []
+    n_gain = len(gain_axis_names(a))
+    for lo, hi, h0, h1 in slabs(a["captured"].shape, halo=1):  # a row more on either side: the neighbours
+        ca, cb = a["captured"][h0:h1].values, b["captured"][h0:h1].values
+        same = (ca == cb)[lo - h0:hi - h0]
+        agree += int(same.sum())
+        edge += [on_boundary(ca, (i + lo - h0,) + tuple(rest), n_gain) for i, *rest in zip(*np.nonzero(~same))]
     ma, mb = a.attrs, b.attrs
-    return (f"{int(same.sum())} of {same.size} verdicts agree ({100 * same.mean():.2f} %) between"
+    return (f"{agree} of {n} verdicts agree ({100 * agree / n:.2f} %) between"
             f" {ma['engine']}/{ma['dtype']} ({path_a}) and {mb['engine']}/{mb['dtype']} ({path_b});"
             f" {sum(edge)} of {len(edge)} disagreements lie next to the success boundary")
 

@@ -85,6 +85,11 @@ def git_revision() -> str | None:
 MAP_ARRAYS = ("captured", "t_capture", "final_error", "peak_torque", "peak_energy", "n_captures", "status")
 
 
+def map_dtypes(dtype: str) -> dict[str, str]:
+    """The verdict arrays' dtypes in a map computed in `dtype` (float32 or float64)."""
+    return {k: {"captured": "bool", "n_captures": "int32", "status": "int32"}.get(k, dtype) for k in MAP_ARRAYS}
+
+
 def map_dataset(coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray], meta: dict):
     """A gain map as an xarray.Dataset: 1-D coordinates (one per axis, in axis order), data
     variables over the leading axes (all of them; robust_fraction: the gain axes), attrs = meta
@@ -140,9 +145,16 @@ def save_map(ds, path: str | Path) -> Path:
 
 def open_map(path: str | Path):
     """A gain map (or a score map, `spong_mj.studies.scores.maps`) written by save_map (.npz or .nc, old files
-    included) as a Dataset."""
+    included) as a Dataset, or one written into a zarr store by gain_map(..., out="m.zarr"), opened lazily
+    (its arrays read when indexed)."""
     if not isinstance(path, (str, os.PathLike)):
         raise InputError(f"open_map(path): path must be a file path (str or os.PathLike), got {type(path).__name__}")
+    if str(path).endswith(".zarr"):
+        from spong_mj.maps.zarr_store import open_zarr_map
+
+        if not Path(path).is_dir():
+            raise InputError(f"map not found: {path}")
+        return open_zarr_map(Path(path))
     path = existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr

@@ -31,9 +31,10 @@ from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values
 from spong_mj.engines.devices import use_cpu_devices
 from spong_mj.maps import distributed
 from spong_mj.maps.config import SweepConfig, sweep_config
-from spong_mj.maps.files import MAP_ARRAYS
+from spong_mj.maps.files import MAP_ARRAYS, map_dtypes
 
 BYTES_PER_CELL = 30  # the verdict arrays of one cell (bool, 4 floats, 2 ints), float32/int32
+ZARR_ABOVE_CELLS = 4096 * 4096  # the command's default output for a larger map is a zarr store
 BYTES_PER_AXIS_VALUE = 200  # one value of an axis: a Python float, its copies in the JSON meta, a coordinate
 _log = logging.getLogger("spong_mj")
 
@@ -43,6 +44,11 @@ def default_chunk(n_cells: int, platform: str, n_devices: int, kernel: str = "xl
     needs a few hundred thousand cells to fill a GPU and holds only a few numbers per cell."""
     per_device = 256 if platform not in ("gpu", "cuda", "rocm", "tpu") else (1 << 22 if kernel == "pallas" else 65536)
     return max(1, min(n_cells, per_device * n_devices))
+
+
+def default_suffix(n_cells: int) -> str:
+    """The default file of a map of n_cells: .npz, or .zarr above ZARR_ABOVE_CELLS."""
+    return ".zarr" if n_cells > ZARR_ABOVE_CELLS else ".npz"
 
 
 def map_size(config: SweepConfig) -> tuple[int, int]:
@@ -58,14 +64,18 @@ def check_axis_length(name: str, n: int) -> None:
     check_memory(f"--{name} with {n:,} values", n, BYTES_PER_AXIS_VALUE, lambda m: f"use at most {m:,} values")
 
 
-def check_size(n_cells: int, n_values: int = 0, folder: str | Path | None = None, copies: int = 1) -> None:
-    """Refuse up front a map whose result cannot fit in memory (the verdict arrays, assembled, and
-    the axes) or, with a folder, on its disk (`copies` of the verdict arrays: chunks, the file)."""
+def check_size(n_cells: int, n_values: int = 0, folder: str | Path | None = None, copies: int = 1, *,
+               assembled: bool = True) -> None:
+    """Refuse up front a map whose result cannot fit in memory (the verdict arrays, where `assembled`, and
+    the axes) or, with a folder, on its disk (`copies` of the verdict arrays: chunks, the file).  A map written
+    into a zarr store is never assembled: only its axes and one chunk are in memory."""
     from spong_mj.core.files import check_disk, check_memory
 
     check_memory(f"the map's axes ({n_values:,} values)", n_values, BYTES_PER_AXIS_VALUE,
                  lambda m: f"use at most {m:,} axis values")
-    check_memory(f"a map of {n_cells:,} cells", n_cells, BYTES_PER_CELL, lambda m: f"use at most {m:,} cells")
+    if assembled:
+        check_memory(f"a map of {n_cells:,} cells", n_cells, BYTES_PER_CELL,
+                     lambda m: f"use at most {m:,} cells, or write it into a zarr store (an out ending in .zarr)")
     if folder is not None:
         check_disk(f"a map of {n_cells:,} cells", copies * n_cells * BYTES_PER_CELL, folder)
 
@@ -118,10 +128,13 @@ def existing_map(out: Path, config: SweepConfig, *, force: bool = False):
     `force` is given; refused if `out` holds anything else."""
     from spong_mj.maps.config import config_from_meta
     from spong_mj.maps.files import open_map
+    from spong_mj.maps.zarr_store import is_zarr, unfinished
     from spong_mj.model.mjcf import load_model
 
     if force or not out.exists():
         return None
+    if is_zarr(out) and unfinished(out):
+        return None  # resumed where it stopped (its manifest says whether it is this map)
     try:
         ds = open_map(out)
         same = config_from_meta(ds.attrs).fingerprint() == config.fingerprint()
@@ -145,7 +158,9 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     controller: a law (name, 'module:NAME' or `Law`) with the map's options as keywords (see
     `sweep_config`: kp=numpy.linspace(4, 48, 23), kd=[...], duration=20.0, engine='mjx', ...), or
     a SweepConfig.  checkpoint: a folder for finished chunks (an interrupted map resumes from it;
-    removed when the map is complete).  out: also write the map there (.npz or .nc); an `out` that holds
+    removed when the map is complete).  out: also write the map there (.npz or .nc), or compute it into a zarr
+    store ('m.zarr': each chunk written where it is computed, nothing assembled in memory, an interrupted map
+    resumed from the chunks present; the Dataset returned is read lazily from it); an `out` that holds
     the map of this configuration already is returned as it is (no cells run), one that holds anything
     else is refused unless force=True.
     progress(cells_done, n_cells, steps_per_s): called after every chunk.  log: one-line messages
@@ -169,16 +184,27 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     config = controller if isinstance(controller, SweepConfig) else sweep_config(controller, **options)
     if isinstance(controller, SweepConfig) and options:
         raise InputError(f"gain_map: give a SweepConfig or options, not both ({', '.join(options)})")
+    from spong_mj.maps.zarr_store import is_zarr
+
+    zarr_out = out is not None and is_zarr(out)
     if out is not None:
         from spong_mj.core.files import check_writable
 
-        out = check_writable(out, (".npz", ".nc"))
+        out = check_writable(out, (".npz", ".nc", ".zarr"))
         ds = existing_map(out, config, force=force)
         if ds is not None:
             (log or _log.info)(f"{out} holds the map of this configuration already: reused, no cells run")
             return ds
+    if zarr_out and checkpoint is not None:
+        raise InputError("a zarr out is its own checkpoint: give out='MAP.zarr' or checkpoint, not both",
+                         options=("out", "checkpoint"))
     targets = [Path(p) for p in (out, checkpoint) if p is not None]
-    check_size(*map_size(config), folder=targets[0].parent if targets else None, copies=len(targets))
+    check_size(*map_size(config), folder=targets[0].parent if targets else None, copies=len(targets),
+               assembled=not zarr_out)
+    if zarr_out and force and out.exists() and distributed.process()[0] == 0:
+        from spong_mj.maps.zarr_store import remove_store
+
+        remove_store(out)
     import jax
 
     x64 = jax.enable_x64(True) if config.dtype == "float64" else contextlib.nullcontext()
@@ -186,10 +212,10 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     with x64, jax.default_matmul_precision("highest"):
         lead = distributed.process()[0] == 0  # only process 0 logs, reports progress and writes
         ds, store = _run(config, checkpoint, progress if lead else None,
-                         (log or _log.info) if lead else (lambda _: None))
+                         (log or _log.info) if lead else (lambda _: None), zarr_out=out if zarr_out else None)
     if ds is None:
         return None
-    if out is not None:
+    if out is not None and not zarr_out:
         from spong_mj.maps.files import save_map
 
         save_map(ds, out)
@@ -197,7 +223,7 @@ def gain_map(controller: "str | Law | SweepConfig" = "pfl1", *, checkpoint: str 
     return ds
 
 
-def _run(config: SweepConfig, checkpoint, progress, log):
+def _run(config: SweepConfig, checkpoint, progress, log, zarr_out: Path | None = None):
     from spong_mj.maps.files import map_dataset, provenance
     from spong_mj.model.mjcf import load_model, model_name
 
@@ -218,7 +244,14 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     nominal_values = {name: getattr(plant_model.params, name) for name in plant_names}
     devices = runner.devices
     chunk = config.chunk or default_chunk(n_cells, devices[0].platform, len(devices), runner.kernel)
-    chunk = runner.pad(min(chunk, n_cells))
+    shape = tuple(len(v) for v in axes.values())
+    if zarr_out is not None:  # the store's chunks are blocks of the map: a chunk's cells are one block's
+        from spong_mj.maps.zarr_store import zarr_chunks
+
+        blocks = zarr_chunks(shape, min(chunk, n_cells))
+        chunk = math.prod(blocks)
+    batch = runner.pad(min(chunk, n_cells))  # the compiled batch (padded to the devices)
+    chunk = chunk if zarr_out is not None else batch
     n_chunks = -(-n_cells // chunk)
     # the devices per process fix each device's batch, whose size can change float32 results in the last
     # bits (XLA vectorizes by it): a store resumes only with the same layout
@@ -226,10 +259,20 @@ def _run(config: SweepConfig, checkpoint, progress, log):
                 "chunk": chunk, "devices_per_process": len(devices)}
     index, n_processes = distributed.process()
     distributed.agree(config.fingerprint())
-    if n_processes > 1 and checkpoint is None:
+    if n_processes > 1 and checkpoint is None and zarr_out is None:
         raise InputError("a map over several processes needs a checkpoint folder on a shared file system"
                          " (the command line uses OUT.partial)")
-    if checkpoint is not None:
+    if zarr_out is not None:
+        from spong_mj.maps.zarr_store import ZarrStore
+
+        if index > 0:
+            distributed.barrier("spong_mj: store created")
+        store = ZarrStore(zarr_out, manifest, axes, map_dtypes(config.dtype), blocks, log,
+                          create=index == 0)
+        if index == 0:
+            distributed.barrier("spong_mj: store created")
+        distributed.barrier("spong_mj: store opened")
+    elif checkpoint is not None:
         from spong_mj.maps.checkpoint import ChunkStore
 
         if index > 0:
@@ -244,40 +287,38 @@ def _run(config: SweepConfig, checkpoint, progress, log):
     mine = set(distributed.share([i for i in range(n_chunks) if i not in resumed]))
     missing = len(resumed) < n_chunks
     if missing:
-        runner.prepare(chunk)  # the engine's data where the batch will be traced, before its compile is counted
+        runner.prepare(batch)  # the engine's data where the batch will be traced, before its compile is counted
     t_setup = time.perf_counter() - t_start  # model, JAX devices, engine data
     t_compile = time.perf_counter()
     with _cache_events() as cache:
-        compiled = runner.compile(chunk) if missing else None
+        compiled = runner.compile(batch) if missing else None
     t_compile = time.perf_counter() - t_compile
     if compiled is not None:
-        log(f"compiled a batch of {chunk} cells in {t_compile:.1f} s on {len(devices)} {devices[0].platform} device(s)")
+        log(f"compiled a batch of {batch} cells in {t_compile:.1f} s on {len(devices)} {devices[0].platform} device(s)")
     steps = runner.steps_per_cell
     t_run = 0.0
     done_cells = sum(min(chunk, n_cells - i * chunk) for i in resumed)
     if progress:
         progress(done_cells, n_cells, None)
-    for i in range(n_chunks):
-        if i not in mine:
-            continue
-        lo, hi = i * chunk, min(n_cells, (i + 1) * chunk)
-        batch = cell_values(axes, lo, hi, chunk, seed=cells.seed, scale=nominal_values)
-        t0 = time.perf_counter()
-        result = runner(batch, compiled)
-        t_run += time.perf_counter() - t0
-        store.save(i, {k: v[: hi - lo] for k, v in result.items()}, lo, hi)
-        done_cells += hi - lo
-        if progress:
-            progress(done_cells, n_cells, (hi - lo) * steps / max(time.perf_counter() - t0, 1e-9))
+    try:
+        for i in range(n_chunks):
+            if i not in mine:
+                continue
+            lo, hi = i * chunk, min(n_cells, (i + 1) * chunk)
+            values = cell_values(axes, lo, hi, batch, seed=cells.seed, scale=nominal_values)
+            t0 = time.perf_counter()
+            result = runner(values, compiled)
+            t_run += time.perf_counter() - t0
+            store.save(i, {k: v[: hi - lo] for k, v in result.items()}, lo, hi)
+            done_cells += hi - lo
+            if progress:
+                progress(done_cells, n_cells, (hi - lo) * steps / max(time.perf_counter() - t0, 1e-9))
+    finally:
+        if zarr_out is not None:
+            store.flush()  # this process's chunks on disk (also when interrupted) before the others are told so
     distributed.barrier("spong_mj: chunks done")
     if index > 0:
         return None, _NoStore()
-    flat = store.assemble(n_chunks)
-    shape = tuple(len(v) for v in axes.values())
-    arrays = {k: flat[k].reshape(shape) for k in MAP_ARRAYS}
-    if plant_names or cells.seed:
-        n_gain = len(gain_names)
-        arrays["robust_fraction"] = arrays["captured"].reshape(arrays["captured"].shape[:n_gain] + (-1,)).mean(-1)
     ran = sum(min(chunk, n_cells - i * chunk) for i in mine)
     meta = {
         "kind": "spong_mj gain map",
@@ -304,5 +345,16 @@ def _run(config: SweepConfig, checkpoint, progress, log):
                    "steps_per_s": ran * steps / t_run if t_run > 0 else None},
         **provenance(),
     }
+    if zarr_out is not None:
+        meta["timing"]["wall_s"] = time.perf_counter() - t_start  # up to writing the metadata
+        store.finish(meta, len(gain_names) if (plant_names or cells.seed) else None)
+        from spong_mj.maps.files import open_map
+
+        return open_map(zarr_out), _NoStore()
+    flat = store.assemble(n_chunks)
+    arrays = {k: flat[k].reshape(shape) for k in MAP_ARRAYS}
+    if plant_names or cells.seed:
+        n_gain = len(gain_names)
+        arrays["robust_fraction"] = arrays["captured"].reshape(arrays["captured"].shape[:n_gain] + (-1,)).mean(-1)
     meta["timing"]["wall_s"] = time.perf_counter() - t_start  # up to writing the file
     return map_dataset({k: np.asarray(v) for k, v in axes.items()}, arrays, meta), store

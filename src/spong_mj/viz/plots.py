@@ -7,6 +7,7 @@ whatever backend the user's session has.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +18,7 @@ from matplotlib.lines import Line2D
 from spong_mj.control.metrics import COMPLETED
 from spong_mj.control.supervisor import BALANCE
 from spong_mj.core.errors import InputError
+from spong_mj.core.text import ordinal
 from spong_mj.model.params import AcrobotParams
 from spong_mj.viz.labels import (
     DIVERGED_COLOR,
@@ -135,6 +137,21 @@ def status_legend(robust: bool = False) -> list:
             Patch(fc=DIVERGED_COLOR, label="every plant diverged" if robust else "diverged or non-finite torque")]
 
 
+MAX_PLOT_CELLS = 512 * 512  # gain cells a heatmap draws; a larger map is drawn from every k-th cell
+
+
+def coarsened(ds, gain_names: list[str], max_cells: int | None = None):
+    """(ds, k): the map itself where its gain plane has at most max_cells (default MAX_PLOT_CELLS) cells, else
+    every k-th value of each gain axis of more than one value (a zarr map is then read only there)."""
+    max_cells = MAX_PLOT_CELLS if max_cells is None else max_cells
+    varied = [n for n in gain_names if ds[n].size > 1]
+    cells = math.prod(ds[n].size for n in varied)
+    step = max(1, math.ceil((cells / max_cells) ** (1 / max(len(varied), 1)))) if cells > max_cells else 1
+    if step == 1:
+        return ds, 1
+    return ds.isel({n: slice(None, None, step) for n in varied}), step
+
+
 def plot_map(ds, path: str | Path) -> Path:
     """Heatmap of a gain map (a Dataset): time to capture where captured, grey where not, black where
     diverged; with varied plants or seeds, the captured share per gain cell (grey: no plant captured,
@@ -153,6 +170,8 @@ def plot_map(ds, path: str | Path) -> Path:
     from spong_mj.maps.files import check_axes
 
     path = check_writable(path, (".png", ".pdf", ".svg"))
+    full = ds
+    ds, step = coarsened(ds, gain_axis_names(ds))
     coords = {k: ds[k].values for k in ds.attrs["axes"]}
     check_axes(coords, "plot_map(ds, path): ds")
     names = gain_axis_names(ds)
@@ -217,5 +236,8 @@ def plot_map(ds, path: str | Path) -> Path:
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False,
                bbox_to_anchor=(0.5, 0.0))  # below the panels (the PNG's tight box takes it in)
     title = map_title(ds)
+    if step > 1:
+        plane = " x ".join(str(full[n].size) for n in gain_axis_names(full) if full[n].size > 1)
+        title = title.replace(" captured; ", f" captured (every {ordinal(step)} cell of {plane} drawn); ", 1)
     fig.suptitle(title, fontsize=9, y=1.0 + 0.025 * title.count("\n"))
     return save(fig, path)
