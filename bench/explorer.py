@@ -38,7 +38,7 @@ def page_time(driver, path: Path, *extra: str) -> tuple[float, float, subprocess
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--big", type=int, default=4096, help="side of the synthetic big map (default 4096)")
+    parser.add_argument("--big", type=int, default=4096, help="side of the synthetic big map (default 4096; 0: none)")
     parser.add_argument("--clicks", type=int, default=5, help="cells clicked (default 5)")
     args = parser.parse_args()
     from spong_mj.maps.files import map_dataset, open_map, save_map
@@ -72,6 +72,8 @@ def main() -> None:
         proc.wait(30)
 
         n = args.big
+        if not n:
+            return
         captured = rng.random((n, n)) < 0.5
         arrays = {"captured": captured, "t_capture": np.where(captured, 5.0, np.nan).astype(np.float32),
                   "final_error": rng.random((n, n)).astype(np.float32),

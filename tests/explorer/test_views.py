@@ -182,3 +182,23 @@ def test_the_static_files_cells_are_the_marked_gains_then_each_verdict_in_turn()
     captured = m.ds["captured"].values
     assert [bool(captured[c["kp"], c["kd"]]) for c in picked[3:5]] == [True, False]
     assert len({(c["kp"], c["kd"]) for c in picked}) == len(picked) == 6
+
+
+def test_clicked_runs_overlay_up_to_four_each_in_a_slot_of_its_own():
+    from spong_mj.explorer.page import MAX_RUNS
+
+    p = page([MAP])
+    runs = [p.runner.run(p.maps[0].name, {"kp": 18, "kd": kd}) for kd in range(MAX_RUNS + 1)]
+    for run in runs[:MAX_RUNS]:
+        p.show_run(run)
+    assert [k for k, _ in p.runs] == list(range(MAX_RUNS))
+    np.testing.assert_array_equal(p.slots[2].data["q1"], runs[2].samples["q1"])
+    p.show_run(runs[1])  # shown already: listed last, no second copy
+    assert [r.index for _, r in p.runs] == [runs[i].index for i in (0, 2, 3, 1)]
+    p.show_run(runs[MAX_RUNS])  # a fifth: the oldest's slot (0) is reused
+    assert [k for k, _ in p.runs] == [2, 3, 1, 0]
+    np.testing.assert_array_equal(p.slots[0].data["q1"], runs[MAX_RUNS].samples["q1"])
+    assert p.state.text.count("cell=") == MAX_RUNS
+    assert len(p.heats[0].clicked.data["x"]) == MAX_RUNS
+    p.clear()
+    assert p.runs == [] and all(len(slot.data["t"]) == 0 for slot in p.slots)

@@ -17,7 +17,7 @@ import numpy as np
 from spong_mj.core.errors import InputError
 from spong_mj.explorer.views import Map, cell_record, cell_values, check_index
 
-MAX_PLOT_SAMPLES = 5000  # samples of a run sent to the page (every k-th of the run's)
+MAX_PLOT_SAMPLES = 2000  # samples of a run sent to the page (every k-th of the run's: 10 ms apart in a 20 s run)
 VIDEO_SIZE = (320, 240)  # a preview: `python -m spong_mj.render --from-sweep MAP --cell ...` draws the full one
 VIDEO_FPS = 15.0
 MAX_PENDING_RUNS = 4  # simulations queued or running, over every page of the server

@@ -58,7 +58,7 @@ class Page:
         self.mode = view.map
         self.variable = view.variable or self.primary.default_variable()
         self.picks = dict(view.picks)
-        self.runs: list[CellRun] = []
+        self.runs: list[tuple[int, CellRun]] = []  # (its slot in the time plots, the run), oldest first
         modes = [(str(i), m.name) for i, m in enumerate(maps)]
         if len(maps) > 1:
             modes += [("side", f"{maps[0].name} | {maps[1].name}"), ("diff", f"{maps[1].name} − {maps[0].name}")]
@@ -236,14 +236,19 @@ class Page:
 
     def show_run(self, run: CellRun) -> None:
         self.message.text = ""
-        self.runs = [r for r in self.runs if (r.map, r.index) != (run.map, run.index)] + [run]
-        self.runs = self.runs[-MAX_RUNS:]
-        for slot, r in zip(self.slots, self.runs + [None] * MAX_RUNS):
-            slot.data = dict(r.samples) if r is not None else {k: [] for k in slot.data}
+        same = [e for e in self.runs if (e[1].map, e[1].index) == (run.map, run.index)]
+        if same:  # shown already: listed last, its lines as they are
+            self.runs = [e for e in self.runs if e is not same[0]] + same
+        else:  # a slot of its own (the oldest run's where all are taken): only that slot's lines are sent
+            if len(self.runs) == MAX_RUNS:
+                self.runs.pop(0)
+            slot = min(set(range(MAX_RUNS)) - {k for k, _ in self.runs})
+            self.runs.append((slot, run))
+            self.slots[slot].data = dict(run.samples)
         t = run.samples["t"]
         self.traces["angles"].x_range.update(start=float(t[0]), end=float(t[-1]))
         rows = []
-        for k, r in enumerate(self.runs):
+        for k, r in self.runs:
             gains = ", ".join(f"{a} = {v:g}" for a, v in r.cell.items())
             rows.append(f"<tr><td style='color:{RUN_COLORS[k]};font-size:18px'>■</td><td><b>{html.escape(r.map)}</b>"
                         f" {html.escape(gains)}<br>{html.escape(r.map_verdict)}<br>{html.escape(r.run_verdict)}"
@@ -273,7 +278,7 @@ class Page:
         self.doc.add_next_tick_callback(without_document_lock(wait))
 
     def show_video(self, run: CellRun, url: str | None, error: str) -> None:
-        if not self.runs or (self.runs[-1].map, self.runs[-1].index) != (run.map, run.index):
+        if not self.runs or (self.runs[-1][1].map, self.runs[-1][1].index) != (run.map, run.index):
             return  # a later click's video is on its way
         if url is None:
             self.video_div.text = f"<i>no video: {html.escape(error)}</i>"
@@ -287,7 +292,7 @@ class Page:
             m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
             y, x = plane_axes(m, m.ds[self.variable].dims)
             pts = []
-            for j, r in enumerate(self.runs):
+            for j, r in self.runs:
                 idx = dict(zip(self.maps_by_name(r.map).axes, r.index))
                 if r.map == m.name and all(idx.get(a, 0) == self.picks.get(a, 0) for a in m.axes if a not in (y, x)):
                     px, py = heat.page_point(m, y, x, idx[y], idx[x])
@@ -307,6 +312,6 @@ class Page:
         self.update_url()
 
     def update_url(self) -> None:
-        cells = tuple(r.index for r in self.runs if r.map == self.primary.name)
+        cells = tuple(r.index for _, r in self.runs if r.map == self.primary.name)
         picks = tuple((a, int(k)) for a, k in self.picks.items())
         self.state.text = View(self.mode, self.variable, picks, cells).query()
