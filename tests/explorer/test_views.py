@@ -45,7 +45,10 @@ def test_the_page_holds_the_plane_of_the_chosen_variable_under_the_slice():
     np.testing.assert_array_equal(shown(p.heats[0]), m.ds["peak_torque"].values[:, :, 2, 0])
     # hover: every variable of the cell, the axes' values
     data = p.heats[0].source.data
-    assert {k for k in data if k.startswith("v_")} == {f"v_{v}" for v in m.variables}
+    from spong_mj.explorer.views import label
+
+    assert [text for text, _ in p.heats[0].hover.tooltips[2:]] == [label(v) for v in m.variables]
+    assert {k for k in data if k.startswith("v_")} == {f"v_{i}" for i in range(len(m.variables))}
     np.testing.assert_array_equal(data["axis_y"][0][:, 0], m.coords("kp").astype(np.float32))
     assert p.state.text == View("0", "peak_torque", (("m2", 2),)).query()
 
@@ -202,3 +205,16 @@ def test_clicked_runs_overlay_up_to_four_each_in_a_slot_of_its_own():
     assert len(p.heats[0].clicked.data["x"]) == MAX_RUNS
     p.clear()
     assert p.runs == [] and all(len(slot.data["t"]) == 0 for slot in p.slots)
+
+
+def test_every_keyword_of_explore_has_its_flag_and_every_flag_its_keyword():
+    import inspect
+
+    from spong_mj.cli.explore import build_parser
+    from spong_mj.explorer.server import explore
+    from spong_mj.explorer.static import explore_static
+
+    flags = {max(a.option_strings, key=len) for a in build_parser()._actions if a.option_strings} - {"--help"}
+    keywords = [k for f in (explore, explore_static) for k in inspect.signature(f).parameters if k not in ("maps", "out")]
+    as_flags = {"--no-video" if k == "video" else "--" + k.replace("_", "-") for k in keywords}
+    assert flags == as_flags | {"--static"}  # --static OUT.html: explore_static's out

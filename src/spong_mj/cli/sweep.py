@@ -297,7 +297,10 @@ def run_sweep(config, out, verify_n: int, *, progress: bool, force: bool, argv) 
         finally:
             close()
         ds.attrs["verify"] = report.as_dict()
-        set_meta(out, ds.attrs) if zarr else save_map(ds, out)
+        if zarr:
+            set_meta(out, ds.attrs)
+        else:
+            save_map(ds, out)
         print(f"verify: {report.agree} of {report.n} verdicts agree with MuJoCo C;"
               f" {report.disagree_on_boundary} disagreement(s) next to the success boundary,"
               f" {report.disagree_off_boundary} elsewhere")

@@ -63,7 +63,8 @@ class Heatmap:
     def show(self, m: Map, y: str, x: str, values: np.ndarray, win: Window, *, variable: str,
              columns: Mapping[str, np.ndarray], diverged: np.ndarray | None, title: str, diff: bool = False,
              reset_range: bool = True) -> None:
-        """Draw `values` (the whole plane, (ny, nx)) in window `win`: columns are the hover's other planes."""
+        """Draw `values` (the whole plane, (ny, nx)) in window `win`; columns: the planes the hover shows, by the
+        text it shows them with."""
         ys, xs = m.coords(y), m.coords(x)
         (cy, wy), (cx, wx) = grid(ys), grid(xs)
         part = win.take(values)
@@ -72,8 +73,8 @@ class Heatmap:
         data = {"image": [part.astype(np.float32)], "x": [x0], "y": [y0], "dw": [dw], "dh": [dh]}
         yy, xx = np.meshgrid(ys[win.y0:win.y1:win.step], xs[win.x0:win.x1:win.step], indexing="ij")
         data["axis_y"], data["axis_x"] = [yy.astype(np.float32)], [xx.astype(np.float32)]
-        for k, v in columns.items():
-            data[f"v_{k}"] = [win.take(v).astype(np.float32)]
+        for i, v in enumerate(columns.values()):
+            data[f"v_{i}"] = [win.take(v).astype(np.float32)]
         self.source.data = data
         if diverged is not None and diverged.any():
             self.diverged_source.data = {**{k: data[k] for k in ("x", "y", "dw", "dh")},
@@ -90,7 +91,7 @@ class Heatmap:
             self.mapper.update(palette=palette, low=lo, high=hi if hi > lo else lo + 1)
         self.colorbar.title = ("difference of " if diff else "") + label(variable)
         self.hover.tooltips = [(axis_label(y), "@axis_y{0.[0000]}"), (axis_label(x), "@axis_x{0.[0000]}")] + [
-            (label(k), f"@v_{k}{{0.[000]}}") for k in columns]
+            (text, f"@v_{i}{{0.[000]}}") for i, text in enumerate(columns)]
         self.fig.title.text = title
         self.fig.xaxis.axis_label, self.fig.yaxis.axis_label = axis_label(x), axis_label(y)
         if reset_range:

@@ -15,12 +15,12 @@ import html
 import numpy as np
 from bokeh.events import RangesUpdate, Tap
 from bokeh.layouts import column, row
-from bokeh.models import Button, CustomJS, Div, Select
+from bokeh.models import Button, ColumnDataSource, CustomJS, Div, Range1d, Select
 
 from spong_mj.core.errors import InputError
 from spong_mj.core.text import ordinal
 from spong_mj.explorer.cells import CellRun, CellRunner, refusal
-from spong_mj.explorer.figures import RUN_COLORS, Heatmap, trace_figures
+from spong_mj.explorer.figures import RUN_COLORS, TRACES, Heatmap, trace_figures
 from spong_mj.explorer.views import (
     MAX_VIEW_CELLS,
     Map,
@@ -33,11 +33,13 @@ from spong_mj.explorer.views import (
     nearest,
     plane,
     plane_axes,
+    same_axes,
     window,
 )
 
 MAX_RUNS = 4  # runs overlaid in the time plots
 MAX_MARKED = 5000  # disagreeing cells marked one by one (more: counted in the title)
+CLICK_HINT = "<i>click a cell: it runs on MuJoCo C here</i>"
 
 
 def heading(m: Map) -> str:
@@ -68,7 +70,7 @@ class Page:
         self.heats = [Heatmap("heatmap"), Heatmap("heatmap-2")]
         self.traces = trace_figures()
         self.slots = [self._slot(RUN_COLORS[k]) for k in range(MAX_RUNS)]
-        self.runs_div = Div(name="runs", width=560, text="<i>click a cell: it runs on MuJoCo C here</i>")
+        self.runs_div = Div(name="runs", width=560, text=CLICK_HINT)
         self.video_div = Div(name="video", width=340)
         self.message = Div(name="message", width=560, styles={"color": "#b00020"})
         self.state = Div(name="state", visible=False)
@@ -97,11 +99,8 @@ class Page:
     def shown(self) -> list[Map]:
         return self.maps[:2] if self.mode == "side" else [self.primary]
 
-    def _slot(self, color: str):
-        from bokeh.models import ColumnDataSource
-
-        from spong_mj.explorer.figures import TRACES
-
+    def _slot(self, color: str) -> ColumnDataSource:
+        """The data source of one run's lines in the time plots (empty until a run takes it)."""
         source = ColumnDataSource({"t": [], "q1": [], "q2": [], "tau": [], "energy": [], "mode": []})
         for name, _, keys in TRACES:
             for k, dash in zip(keys, ("solid", "dashed")):
@@ -122,6 +121,9 @@ class Page:
         slices = [self._slice_select(a) for a in self.primary.slice_axes() if len(self.primary.coords(a)) > 1]
         self.controls.children = [self.map_select, self.variable_select, *slices, self.clear_button]
         self.heats[1].fig.visible = mode == "side"
+        linked = mode == "side" and same_axes(*self.maps[:2])  # zoom and pan together over the same axes
+        self.heats[1].fig.x_range = self.heats[0].fig.x_range if linked else Range1d(0, 1)
+        self.heats[1].fig.y_range = self.heats[0].fig.y_range if linked else Range1d(0, 1)
         self.doc.select_one({"name": "title"}).text = "<br>".join(html.escape(heading(m)) for m in self.shown())
         self.draw()
 
@@ -153,7 +155,8 @@ class Page:
                 return
             win = window(values.shape, *(ranges or (None, None)))
             off = disagreeing(a, b, self.picks)
-            columns = {self.variable: plane(a, self.variable, self.picks)[2]}
+            columns = {f"{b.name} − {a.name}": values, a.name: plane(a, self.variable, self.picks)[2],
+                       b.name: plane(b, self.variable, self.picks)[2]}
             title = (f"{b.name} − {a.name}, {label(self.variable)}: {int(off.sum())} of {off.size} cells disagree on"
                      " capture (x)")
             self.heats[0].show(a, y, x, values, win, variable=self.variable, columns=columns, diverged=None,
@@ -172,7 +175,7 @@ class Page:
                 for v in m.variables:
                     other = plane(m, v, self.picks)
                     if other[2].shape == values.shape:
-                        columns[v] = other[2]
+                        columns[label(v)] = other[2]
                 coarse = f"; every {ordinal(win.step)} cell shown: zoom in for all" if win.step > 1 else ""
                 self.heats[k].show(m, y, x, values, win, variable=self.variable, columns=columns,
                                    diverged=diverged(m, self.picks), title=f"{m.name}: {label(self.variable)}{coarse}",
@@ -306,7 +309,7 @@ class Page:
         self.runs = []
         for slot in self.slots:
             slot.data = {k: [] for k in slot.data}
-        self.runs_div.text = "<i>click a cell: it runs on MuJoCo C here</i>"
+        self.runs_div.text = CLICK_HINT
         self.video_div.text = ""
         self.mark_runs()
         self.update_url()

@@ -76,7 +76,8 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
                          context="explore_static")
     y, x, values_ = plane(m, variable, {})
     heat = Heatmap("heatmap")
-    columns = {v: plane(m, v, {})[2] for v in m.variables if plane(m, v, {})[2].shape == values_.shape}
+    planes = {v: plane(m, v, {})[2] for v in m.variables}
+    columns = {label(v): p for v, p in planes.items() if p.shape == values_.shape}
     win = window(values_.shape, max_cells=MAX_STATIC_CELLS)
     coarse = f"; every {ordinal(win.step)} cell" if win.step > 1 else ""
     heat.show(m, y, x, values_, win, variable=variable, columns=columns, diverged=diverged(m, {}),

@@ -21,6 +21,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from spong_mj.core.errors import InputError
+from spong_mj.core.files import _json_default
 
 SLAB_BYTES = 64 << 20  # what one step of the robust fraction's reduction reads
 WRITES_IN_FLIGHT = 2  # chunks handed to the writer thread and not yet written
@@ -40,6 +41,13 @@ def zarr_chunks(shape: Sequence[int], target: int) -> tuple[int, ...]:
     n = shape[j - 1]
     r = max(d for d in range(1, n + 1) if n % d == 0 and d * cells <= max(1, target))
     return (1,) * (j - 1) + (r,) + shape[j:]
+
+
+def compressors() -> list:
+    """zstd, then a CRC32C checksum: a chunk cut short or corrupted fails to decode instead of reading wrong."""
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+
+    return [ZstdCodec(level=3), Crc32cCodec()]
 
 
 def is_zarr(path) -> bool:
@@ -100,7 +108,6 @@ class ZarrStore:
 
     def _create(self, arrays: Mapping[str, str]) -> None:
         import zarr
-        from zarr.codecs import Crc32cCodec, ZstdCodec
 
         try:
             group = zarr.open_group(self.path, mode="w-")
@@ -111,7 +118,7 @@ class ZarrStore:
             group.create_array(name, data=values, dimension_names=[name])
         for name, dtype in arrays.items():
             group.create_array(name, shape=self.shape, chunks=self.chunks, dtype=dtype, fill_value=0,
-                               dimension_names=list(names), compressors=[ZstdCodec(level=3), Crc32cCodec()])
+                               dimension_names=list(names), compressors=compressors())
         group.create_array("done", shape=(math.prod(self.grid),), chunks=(1,), dtype="bool", fill_value=False,
                            dimension_names=["chunk"])
         group.attrs["manifest"] = json.loads(json.dumps(self.manifest))
@@ -170,16 +177,13 @@ class ZarrStore:
     def finish(self, meta: dict, n_gain_axes: int | None) -> None:
         """Mark the map complete with its metadata; with n_gain_axes (plants or seeds vary), first the robust
         fraction: the captured share over the other axes, reduced slab by slab along the first axis."""
-        from zarr.codecs import Crc32cCodec, ZstdCodec
-
         self.flush()
         if n_gain_axes is not None:
             gain_shape = self.shape[:n_gain_axes]
             names = list(self.axes)[:n_gain_axes]
-            chunks = self.chunks[:n_gain_axes] if len(self.chunks) >= n_gain_axes else gain_shape
-            fraction = self.group.require_array("robust_fraction", shape=gain_shape, chunks=chunks, dtype="float64",
-                                                fill_value=0.0, dimension_names=names,
-                                                compressors=[ZstdCodec(level=3), Crc32cCodec()])
+            fraction = self.group.require_array("robust_fraction", shape=gain_shape, chunks=self.chunks[:n_gain_axes],
+                                                dtype="float64", fill_value=0.0, dimension_names=names,
+                                                compressors=compressors())
             captured = self.group["captured"]
             row = math.prod(self.shape[1:])
             step = max(1, SLAB_BYTES // max(row, 1))
@@ -194,12 +198,6 @@ class ZarrStore:
     def remove(self) -> None:
         self.flush()
         shutil.rmtree(self.path, ignore_errors=True)
-
-
-def _json_default(value):
-    from spong_mj.core.files import _json_default as default
-
-    return default(value)
 
 
 def open_zarr_map(path: Path):
