@@ -218,3 +218,15 @@ def test_every_keyword_of_explore_has_its_flag_and_every_flag_its_keyword():
     keywords = [k for f in (explore, explore_static) for k in inspect.signature(f).parameters if k not in ("maps", "out")]
     as_flags = {"--no-video" if k == "video" else "--" + k.replace("_", "-") for k in keywords}
     assert flags == as_flags | {"--static"}  # --static OUT.html: explore_static's out
+
+
+def test_a_notebook_explores_a_dataset_and_shows_the_page_inline():
+    import spong_mj as sm
+
+    explorer = sm.explore(open_map(MAP), video=False)  # a Dataset, as gain_map returns it
+    try:
+        assert urllib.request.urlopen(explorer.url, timeout=30).status == 200
+        assert f'<iframe src="{explorer.url}"' in explorer._repr_html_()
+        assert [m.name for m in explorer.maps] == ["map 1"]
+    finally:
+        explorer.stop()
