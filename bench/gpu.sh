@@ -334,7 +334,7 @@ PY
 stage_zarr() {  # ZARR_N cells a side (default 8192); each command a fresh process, its peak RSS from rusage; with
   # BASE, the older code's .npz map too
   local n=${ZARR_N:-8192} run code
-  for run in zarr:new npz:new npz:base; do
+  for run in ${ZARR_RUNS:-zarr:new npz:new npz:base}; do  # ZARR_RUNS: which of them
     code=${run#*:}; run=${run%:*}
     [ "$code" = base ] && [ -z "${BASE:-}" ] && continue
     rm -rf "/tmp/run/big_$code.$run" "/tmp/run/big_$code.$run.partial"

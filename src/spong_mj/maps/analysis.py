@@ -46,42 +46,56 @@ def slabs(shape: tuple[int, ...], halo: int = 0) -> Iterator[tuple[int, int, int
         yield a, b, max(0, a - halo), min(rows, b + halo)
 
 
-def _first_best(ds, key: str, pick, where: str | None = None) -> tuple[tuple[int, ...], float] | None:
-    """The index and value of the first cell (C order) of ds[key] that `pick` (np.argmin or np.argmax) chooses,
-    over the cells where ds[where] holds (None: none), read slab by slab."""
-    best = None
-    fill = np.inf if pick is np.argmin else -np.inf
-    shape = ds[key].shape
-    for a, b, _, _ in slabs(shape):
-        vals = np.asarray(ds[key][a:b].values, float)
-        if where is not None:
-            vals = np.where(ds[where][a:b].values, vals, fill)
-        k = int(pick(vals))
-        value = float(vals.flat[k])
-        if value == fill:
-            continue
-        better = best is None or (value < best[1] if pick is np.argmin else value > best[1])
-        if better:
-            local = np.unravel_index(k, vals.shape)
-            best = ((local[0] + a,) + tuple(int(i) for i in local[1:]), value)
-    return best
+class _Best:
+    """The first cell (C order) with the smallest value (largest: the largest) of the slabs fed so far."""
+
+    def __init__(self, largest: bool = False):
+        self.largest, self.index, self.value = largest, None, None
+
+    def feed(self, values: np.ndarray, offset: int) -> None:
+        """A slab of rows offset.. (values: +-inf where a cell does not count)."""
+        k = int(np.argmax(values) if self.largest else np.argmin(values))
+        value = float(values.flat[k])
+        if value == (-np.inf if self.largest else np.inf):
+            return
+        if self.value is None or (value > self.value if self.largest else value < self.value):
+            local = np.unravel_index(k, values.shape)
+            self.index, self.value = (int(local[0]) + offset,) + tuple(int(i) for i in local[1:]), value
+
+
+def _scan(ds) -> tuple[tuple[int, int, int], list[tuple[str, dict, float]]]:
+    """One pass over a map, slab by slab: (captured, diverged, non-finite torque cells) and its best cells."""
+    robust = "robust_fraction" in ds
+    fastest, lowest = _Best(), _Best()
+    captured = diverged = bad_torque = 0
+    for a, b, _, _ in slabs(ds["captured"].shape):
+        cap, status = ds["captured"][a:b].values, ds["status"][a:b].values
+        captured += int(cap.sum())
+        diverged += int((status == DIVERGED).sum())
+        bad_torque += int((status == NONFINITE_TORQUE).sum())
+        if not robust:
+            fastest.feed(np.where(cap, np.asarray(ds["t_capture"][a:b].values, float), np.inf), a)
+            lowest.feed(np.where(cap, np.asarray(ds["peak_torque"][a:b].values, float), np.inf), a)
+    names = gain_axis_names(ds)
+
+    def cell(index) -> dict[str, float]:
+        return {n: float(ds[n].values[i]) for n, i in zip(names, index)}
+
+    best = []
+    if robust:
+        most = _Best(largest=True)
+        for a, b, _, _ in slabs(ds["robust_fraction"].shape):
+            most.feed(np.asarray(ds["robust_fraction"][a:b].values, float), a)
+        best.append(("most robust", cell(most.index), most.value))
+    elif fastest.index is not None:
+        best += [("fastest capture", cell(fastest.index), fastest.value),
+                 ("lowest peak torque", cell(lowest.index), lowest.value)]
+    return (captured, diverged, bad_torque), best
 
 
 def best_cells(ds) -> list[tuple[str, dict, float]]:
     """The fastest capture, the lowest peak torque and the most robust cell (if plants vary)."""
-    names = gain_axis_names(ds)
-    out = []
-    if "robust_fraction" in ds:
-        idx, value = _first_best(ds, "robust_fraction", np.argmax)
-        out.append(("most robust", {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, value))
-        return out
-    for label, key in (("fastest capture", "t_capture"), ("lowest peak torque", "peak_torque")):
-        found = _first_best(ds, key, np.argmin, where="captured")
-        if found is None:
-            return out
-        idx, value = found
-        out.append((label, {n: float(ds[n].values[i]) for n, i in zip(names, idx)}, value))
-    return out
+    return _scan(ds)[1]
 
 
 def summary(ds) -> str:
@@ -89,12 +103,7 @@ def summary(ds) -> str:
     check_gain_map(ds, "summary", "; its summary: spong_mj.studies.scores.maps.score_map_summary(ds)")
     meta = ds.attrs
     n = ds["captured"].size
-    captured = diverged = bad_torque = 0
-    for a, b, _, _ in slabs(ds["captured"].shape):
-        status = ds["status"][a:b].values
-        captured += int(ds["captured"][a:b].values.sum())
-        diverged += int((status == DIVERGED).sum())
-        bad_torque += int((status == NONFINITE_TORQUE).sum())
+    (captured, diverged, bad_torque), best = _scan(ds)
     t = meta.get("timing", {})
     dev = meta.get("device", {})
     lines = [f"{meta['description']}",
@@ -106,7 +115,7 @@ def summary(ds) -> str:
         frac = ds["robust_fraction"].values  # over the gain cells only
         lines.append(f"robust fraction (captured share of the varied plants per gain cell): "
                      f"max {frac.max():.2f}, mean {frac.mean():.2f}")
-    for label, cell, value in best_cells(ds):
+    for label, cell, value in best:
         gains = ", ".join(f"{k} = {v:.4g}" for k, v in cell.items())
         shown = f"{100 * value:.0f} % of plants" if label == "most robust" else \
             f"{value:.4g}{' s' if label == 'fastest capture' else ' N m'}"
