@@ -230,3 +230,14 @@ def test_a_notebook_explores_a_dataset_and_shows_the_page_inline():
         assert [m.name for m in explorer.maps] == ["map 1"]
     finally:
         explorer.stop()
+
+
+def test_a_server_that_cannot_start_raises_on_the_callers_thread(monkeypatch):
+    from spong_mj.explorer import server
+
+    def broken(self):
+        raise RuntimeError("no server here")
+
+    monkeypatch.setattr(server.Explorer, "_make_server", broken)
+    with pytest.raises(RuntimeError, match="no server here"):
+        server.explore(MAP, video=False)

@@ -88,14 +88,21 @@ class Explorer:
             raise KeyboardInterrupt
 
     def start(self) -> "Explorer":
-        """Serve on a background thread (a notebook's way); returns at once with the server listening."""
-        ready = threading.Event()
+        """Serve on a background thread (a notebook's way); returns once the server listens (raising what kept
+        it from starting)."""
+        ready, failed = threading.Event(), []
 
         def serve():
             self._loop = asyncio.new_event_loop()
             asyncio.set_event_loop(self._loop)
-            self._make_server()
-            ready.set()
+            try:
+                self._make_server()
+            except BaseException as error:  # noqa: BLE001 (raised again by start, on the caller's thread)
+                failed.append(error)
+                self._shutdown()
+                return
+            finally:
+                ready.set()
             try:
                 self._loop.run_forever()
             finally:
@@ -103,7 +110,10 @@ class Explorer:
 
         self._thread = threading.Thread(target=serve, name="spong_mj-explorer", daemon=True)
         self._thread.start()
-        ready.wait(30)
+        ready.wait()
+        if failed:
+            self._thread = None
+            raise failed[0]
         return self
 
     def _shutdown(self) -> None:
