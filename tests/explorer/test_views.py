@@ -113,6 +113,8 @@ def test_bad_maps_are_refused_in_one_line_before_serving(tmp_path, command):
     assert "is not a spong_mj" in result.stderr
     with pytest.raises(InputError, match="port must be a whole number in 0..65535"):
         explore(MAP, port=70000)
+    result = command("explore", MAP, "--host", "")  # "" would be every interface
+    assert result.returncode == 2 and result.stderr == "spong_mj.explore: error: --host must be an address (text), got ''\n"
 
 
 def test_a_busy_port_is_refused_in_one_line(command):

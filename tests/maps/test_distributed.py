@@ -75,9 +75,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_processes(n, out, extra=(), **kw):
+def start_processes(n, out, extra=(), chunk=2, **kw):
     port = free_port()
-    return [subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *TINY, "--chunk", "2", "--out", str(out),
+    return [subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *TINY, "--chunk", str(chunk), "--out", str(out),
                               "--coordinator", f"localhost:{port}", "--num-processes", str(n), "--process-id", str(i),
                               *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env=env_without_x64(), **kw) for i in range(n)]

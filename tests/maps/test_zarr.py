@@ -4,13 +4,11 @@ a killed process and a rerun giving the identical store, a map past a per-proces
 where a map file is refused, and the refusals."""
 
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from test_distributed import TINY, env_without_x64, free_port, sweep
+from test_distributed import TINY, env_without_x64, start_processes, sweep
 
 import spong_mj as sm
 from spong_mj.core.errors import InputError
@@ -101,14 +99,6 @@ def test_a_map_past_the_memory_budget_completes_in_a_zarr_store(tmp_path):
     assert ds["captured"].shape == (64, 64) and ds.attrs["chunk"] == 512
 
 
-def start(n, out, extra=()):
-    port = free_port()
-    return [subprocess.Popen([sys.executable, "-m", "spong_mj.sweep", *TINY, "--chunk", "5", "--out", str(out),
-                              "--coordinator", f"localhost:{port}", "--num-processes", str(n), "--process-id", str(i),
-                              *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             env=env_without_x64()) for i in range(n)]
-
-
 @pytest.fixture(scope="module")
 def one_process(tmp_path_factory):
     out = tmp_path_factory.mktemp("one") / "one.zarr"
@@ -121,7 +111,7 @@ def one_process(tmp_path_factory):
 @pytest.mark.parametrize("n", [2, 3])
 def test_several_processes_write_one_store_equal_to_one_processs(n, one_process, tmp_path):
     out = tmp_path / "multi.zarr"
-    procs = start(n, out)
+    procs = start_processes(n, out, chunk=5)
     results = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
     same(sm.open_map(out), sm.open_map(one_process))
@@ -133,7 +123,7 @@ def test_several_processes_write_one_store_equal_to_one_processs(n, one_process,
 def test_a_killed_process_and_a_rerun_give_the_identical_store(one_process, tmp_path):
     out = tmp_path / "killed.zarr"
     slow = ["--duration", "20", "--dt", "0.0005"]
-    procs = start(2, out, ["--heartbeat-timeout", "5", *slow])
+    procs = start_processes(2, out, ["--heartbeat-timeout", "5", *slow], chunk=5)
     deadline = time.time() + 120
     while time.time() < deadline and not any((out / "done" / "c").glob("*")):
         time.sleep(0.05)
@@ -142,7 +132,7 @@ def test_a_killed_process_and_a_rerun_give_the_identical_store(one_process, tmp_
     assert procs[0].returncode != 0
     with pytest.raises(InputError, match="unfinished map"):
         sm.open_map(out)
-    procs = start(2, out, slow)
+    procs = start_processes(2, out, slow, chunk=5)
     results = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), [r[1][-2000:] for r in results]
     ref = tmp_path / "ref.zarr"

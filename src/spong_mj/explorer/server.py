@@ -29,6 +29,8 @@ class Explorer:
     def __init__(self, maps: list[Map], *, host: str, port: int, video: bool):
         from bokeh.server.util import bind_sockets
 
+        if not isinstance(host, str) or not host:  # tornado would listen on every interface for ""
+            raise InputError(f"host must be an address (text), got {host!r}", options=("host",))
         self.maps = maps
         try:
             self._sockets, self.port = bind_sockets(host, port)
@@ -150,8 +152,6 @@ def explore(maps, *, host: str = "127.0.0.1", port: int = 0, video: bool = True)
     shows the page inline).  maps: a path or Dataset (gain_map, open_map), or a sequence of them (two: side by
     side or their difference).  A map that cannot be read is refused before the server starts."""
     values = check_keywords(explore, "explore", port=port)
-    if not isinstance(host, str) or not host:
-        raise InputError(f"host must be an address (text), got {host!r}", options=("host",), context="explore")
     return Explorer(open_maps(as_sources(maps)), host=host, port=values["port"], video=bool(video)).start()
 
 
