@@ -23,6 +23,20 @@ ROOT = Path(__file__).parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "explorer"))
 from browser import chromium, click_cell, image, wait_for  # noqa: E402
 
+# resolves once the heatmap holds its cells, checked every animation frame in the page (so the time excludes
+# WebDriver's polling and the transfer of the cells, which `image` reads afterwards)
+HEATMAP_SHOWN = """const done = arguments[arguments.length - 1];
+const check = () => {
+  const doc = window.Bokeh && Bokeh.documents[0], m = doc && doc.get_model_by_name('heatmap-image');
+  if (m && m.data_source.data.image.length) done(true); else requestAnimationFrame(check);
+};
+check();"""
+# the page's time of the mouse's click and of the runs' text changing (the run shown), in ms
+WATCH_CLICKS = """window._clicked = null; window._answered = null;
+document.addEventListener('pointerdown', () => { window._clicked = performance.now(); }, true);
+const runs = Bokeh.documents[0].get_model_by_name('runs');
+runs.connect(runs.properties.text.change, () => { window._answered = performance.now(); });"""
+
 
 def page_time(driver, path: Path, *extra: str) -> tuple[float, float, subprocess.Popen, str]:
     """(s from the command's start to its URL line, s to the heatmap's cells in the browser, process, url)."""
@@ -31,8 +45,9 @@ def page_time(driver, path: Path, *extra: str) -> tuple[float, float, subprocess
                             stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
     url = re.search(r"at (\S+) \(", proc.stdout.readline()).group(1)
     listening = time.perf_counter() - start
+    driver.set_script_timeout(120)
     driver.get(url)
-    image(driver)
+    driver.execute_async_script(HEATMAP_SHOWN)
     return listening, time.perf_counter() - start, proc, url
 
 
@@ -57,17 +72,20 @@ def main() -> None:
               f" {ready:.2f} s")
         kp, kd = ds["kp"].values, ds["kd"].values
         rng = np.random.default_rng(0)
+        assert len(image(driver)[1]) == ds["t_capture"].size  # every cell came
+        driver.execute_script(WATCH_CLICKS)
         answers = []
         for _ in range(args.clicks):
             i, j = rng.integers(0, len(kp) // 2), rng.integers(0, len(kd) // 2)  # the lower left: no legend there
-            before = driver.execute_script("return Bokeh.documents[0].get_model_by_name('runs').text;")
-            t = time.perf_counter()
+            driver.execute_script("window._clicked = null; window._answered = null;")
             click_cell(driver, float(kd[j]), float(kp[i]))  # cells 1.5 px wide: the one under the pixel
-            wait_for(driver, "const t = window._model('runs').text; return t !== arguments[0] && t.includes('(float64)');",
-                     60, before)
-            answers.append(time.perf_counter() - t)
-        print(f"click to the run shown (20 s rollout on MuJoCo C), {args.clicks} cells: median"
-              f" {np.median(answers):.2f} s, max {max(answers):.2f} s (first {answers[0]:.2f} s)")
+            wait_for(driver, "return window._answered !== null && window._model('runs').text.includes('(float64)');", 60)
+            clicked, answered = driver.execute_script("return [window._clicked, window._answered];")
+            answers.append((answered - clicked) / 1000)
+        later = answers[1:] or answers
+        print(f"click to the run shown (20 s rollout on MuJoCo C; the page's clock from the mouse's press to the runs'"
+              f" text): the first, right after the page appeared (the server's warm-up still running),"
+              f" {answers[0]:.2f} s; the next {len(later)}: median {np.median(later):.2f} s, max {max(later):.2f} s")
         proc.terminate()
         proc.wait(30)
 
@@ -86,7 +104,7 @@ def main() -> None:
         plot_map(big, folder / "big.png")
         print(f"baseline: plot_map of the {n} x {n} map (in process, map open): {time.perf_counter() - t:.2f} s")
         listening, ready, proc, url = page_time(driver, folder / "big.npz", "--no-video")
-        cells = len(image(driver)[1])
+        cells = len(image(driver)[1])  # read after the timing
         print(f"{n} x {n} map: command to listening {listening:.2f} s, to the coarsened heatmap in the browser"
               f" {ready:.2f} s ({cells} cells sent)")
         t = time.perf_counter()

@@ -166,7 +166,7 @@ SCORE_OWN = {"--controller", "--gain", "--label", "--json", "--force"}
 def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, function):
     """One option schema: each flag of a keyword shows the help, unit, choices and default that the function declares
     (spong_mj.core.options.declare); the success rule's flags show SuccessRule's."""
-    from spong_mj.cli import DISTURBANCE_FLAGS
+    from spong_mj.cli import disturbance_flags
     from spong_mj.control.laws import BUILTIN_LAWS, builtin_numbers
     from spong_mj.control.metrics import SuccessRule
     from spong_mj.core.options import declared, describe_default
@@ -179,7 +179,7 @@ def test_every_flag_s_help_and_choices_are_its_keyword_s_declaration(command, fu
         elsewhere |= SCORE_OWN | {"--" + n.replace("_", "-") for n in builtin_numbers()} | {
             "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
     if command is simulate:
-        elsewhere |= SIMULATE_DECLARED_ELSEWHERE | {f[0] for f in DISTURBANCE_FLAGS} | {
+        elsewhere |= SIMULATE_DECLARED_ELSEWHERE | {f[0] for f in disturbance_flags()} | {
             "--" + n.replace("_", "-") for n in builtin_numbers()} | {
             "--" + o.name for law in BUILTIN_LAWS.values() for o in law.options}
     checked = 0

@@ -2,16 +2,19 @@
 refined on zoom, two maps side by side and their difference, the URL's view, the refusals, the bounds on work
 in flight, and a server that serves nothing but the page."""
 
+import re
 import socket
 import threading
 import types
 import urllib.error
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 from bokeh.document import Document
+from commands import run_fresh_python
 
 from spong_mj.core.errors import InputError
 from spong_mj.explorer import cells as cells_module
@@ -141,6 +144,11 @@ def test_the_server_serves_the_page_and_bokehs_scripts_only():
                 return error.code
 
         assert status("/") == 200
+        page = urllib.request.urlopen(explorer.url, timeout=30).read().decode()
+        scripts = re.findall(r'<script[^>]* src="([^"]+)"', page)
+        # Bokeh's own scripts of the page's models only: BokehJS and its widgets, not its tables, WebGL, MathJax
+        assert [re.sub(r"\?.*", "", s.rsplit("/", 1)[-1]) for s in scripts] == ["bokeh.min.js", "bokeh-widgets.min.js"]
+        assert all(status(urllib.parse.urlsplit(s).path) == 200 for s in scripts)
         assert status("/?map=/etc/passwd&var=x") == 200  # the default view: nothing read from the query
         for path in ("/etc/passwd", "/static/../../../../etc/passwd", "/static/%2e%2e/%2e%2e/server/server.py",
                      "/" + str(MAP), "/sweeps/reference/default_pfl1.npz", "/%2e%2e/pyproject.toml"):
@@ -243,3 +251,37 @@ def test_a_server_that_cannot_start_raises_on_the_callers_thread(monkeypatch):
     monkeypatch.setattr(server.Explorer, "_make_server", broken)
     with pytest.raises(RuntimeError, match="no server here"):
         server.explore(MAP, video=False)
+
+
+NO_JAX_PAGE = """
+import sys
+import numpy as np
+from bokeh.document import Document
+from spong_mj.core.namespace import NUMPY, Vec, namespace
+from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.page import Page
+from spong_mj.explorer.views import View, open_maps
+import spong_mj.control.laws, spong_mj.maps.analysis
+
+maps = open_maps([sys.argv[1]])
+Page(Document(), maps, CellRunner(maps, video=False), View())
+early = Vec((np.zeros(3), np.ones(3)))  # a Vec made before JAX is imported
+assert namespace(np.zeros(4)) is NUMPY and namespace(early[..., 0], np.ones(2)) is NUMPY
+assert "jax" not in sys.modules, "JAX was imported"
+import jax
+import jax.numpy as jnp
+from spong_mj.core.namespace import JAX_NUMPY, VEC_NAMESPACE
+assert namespace(jnp.zeros(4)) is JAX_NUMPY and namespace(Vec((jnp.zeros(2),))) is VEC_NAMESPACE
+# Vecs made after JAX's import are pytrees: vmapped over and returned
+out = jax.vmap(lambda a: Vec((a, 2 * a)))(jnp.arange(3.0))
+assert type(out) is Vec and out[..., 1].tolist() == [0.0, 2.0, 4.0]
+print("ok")
+"""
+
+
+def test_the_page_and_the_laws_import_no_jax_until_a_jax_array_is_met():
+    """The explorer's page (the laws' declarations, the map's analysis) is built without importing JAX
+    (about 1.4 s of the first page on the 2-core CPU); once JAX is imported its arrays get jax.numpy and
+    Vecs are pytrees."""
+    proc = run_fresh_python(NO_JAX_PAGE, MAP)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import dataclasses
+import functools
 import gc
 import math
 import os
@@ -178,9 +179,10 @@ def plant_set_from_args(args) -> dict[str, float]:
     return dict(parse_assignment(s, "--plant-set") for s in args.plant_set or ())
 
 
-def _disturbance_flags() -> tuple:
+@functools.cache
+def disturbance_flags() -> tuple:
     """(flag, field, argparse type, metavar, help, unit) of each option `Disturbances` declares for the
-    command line (the pulses and the seed have flags of their own)."""
+    command line (the pulses and the seed have flags of their own); read when a parser asks (it imports JAX)."""
     from spong_mj.cli.options import number_type
     from spong_mj.control.disturbances import Disturbances
     from spong_mj.core.options import declared, flag
@@ -189,15 +191,13 @@ def _disturbance_flags() -> tuple:
                   spec.unit) for name, spec, _ in declared(Disturbances) if spec.cli)
 
 
-DISTURBANCE_FLAGS = _disturbance_flags()
-
 
 def add_disturbance_args(parser) -> None:
     from spong_mj.control.disturbances import Disturbances, Pulses
 
     g = parser.add_argument_group("disturbances (spong_mj.control.disturbances; all off by default; noise, delay and the"
                                   " torque's response model a sampled controller: --feedback zoh)")
-    for flag, _, kind, metavar, text, unit in DISTURBANCE_FLAGS:
+    for flag, _, kind, metavar, text, unit in disturbance_flags():
         g.add_argument(flag, type=kind, metavar=metavar, help=text + (f" [{unit}]" if unit else ""))
 
     p = Pulses()
@@ -213,7 +213,7 @@ def disturbances_from_args(args):
     from spong_mj.cli.parsing import parse_joint_pair
     from spong_mj.control.disturbances import Disturbances, Pulses
 
-    given = {field: getattr(args, field) for _, field, *_ in DISTURBANCE_FLAGS if getattr(args, field) is not None}
+    given = {field: getattr(args, field) for _, field, *_ in disturbance_flags() if getattr(args, field) is not None}
     for flag, field in (("--damping", "damping"), ("--coulomb", "coulomb")):
         if field in given:
             given[field] = parse_joint_pair(given[field], flag)

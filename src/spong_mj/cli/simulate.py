@@ -8,7 +8,6 @@ from typing import Sequence
 import numpy as np
 
 from spong_mj.cli import (
-    DISTURBANCE_FLAGS,
     Parser,
     add_compile_cache_args,
     add_controller_args,
@@ -20,6 +19,7 @@ from spong_mj.cli import (
     announce_run,
     check_run_memory,
     controller_from_args,
+    disturbance_flags,
     disturbances_from_args,
     load_model_from_args,
     plant_set_from_args,
@@ -89,7 +89,7 @@ def disturbance_text(settings: dict) -> str:
 
     default = dataclasses.asdict(Disturbances())
     parts = []
-    for _, name, _, _, _, unit in DISTURBANCE_FLAGS:
+    for _, name, _, _, _, unit in disturbance_flags():
         v = settings[name]
         if v != default[name]:
             value = ", ".join(f"{a:g}" for a in v) if isinstance(v, (tuple, list)) else f"{v:g}"

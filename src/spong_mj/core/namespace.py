@@ -18,15 +18,17 @@ Whichever it picks, `namespace` returns a `Namespace`: the names of `SUPPORTED`,
 same on all four, so that a law that runs on one engine runs on every engine; any
 other name is refused with an `InputError` (`spong_mj.core.errors.UnsupportedName`) that
 lists them.
+
+JAX is imported only when a JAX array, a Vec of its arrays or jax.numpy is asked for: NumPy input needs no JAX
+(a MuJoCo C run, a page of the explorer), and no JAX array can exist before JAX is imported.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import sys
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from spong_mj.core.errors import UnsupportedName
@@ -42,10 +44,37 @@ ARRAYS = ("asarray", "stack", "concatenate", "int32")  # stack / concatenate on 
 SUPPORTED = CONSTANTS + FUNCTIONS + ARRAYS
 
 
+def _jax():
+    """JAX, with Vec registered as a pytree (once)."""
+    import jax
+
+    if not _VEC_PYTREE:
+        _VEC_PYTREE.append(True)
+        jax.tree_util.register_pytree_node(Vec, lambda v: (tuple(v), None), lambda _, children: Vec(children))
+    return jax
+
+
+def _jnp():
+    return _jax().numpy
+
+
+def _is_jax_array(a) -> bool:
+    jax = sys.modules.get("jax")  # not imported: no JAX array exists
+    return jax is not None and isinstance(a, jax.Array)
+
+
+_VEC_PYTREE: list[bool] = []  # [True] once Vec is a registered pytree
+
+
 class Vec(tuple):
     """A short vector as a tuple of same-shaped component arrays; index it as v[..., i]."""
 
     __slots__ = ()
+
+    def __new__(cls, components=()):
+        if not _VEC_PYTREE and "jax" in sys.modules:  # a Vec JAX may meet: a pytree before JAX sees it
+            _jax()
+        return tuple.__new__(cls, components)
 
     def __getitem__(self, index):
         if not (isinstance(index, tuple) and len(index) >= 2 and index[0] is Ellipsis):
@@ -60,7 +89,7 @@ class Vec(tuple):
             if len(other) != len(self):
                 raise ValueError(f"Vec lengths differ: {len(self)} and {len(other)}")
             return Vec(op(a, b) for a, b in zip(self, other))
-        if isinstance(other, (tuple, list, np.ndarray, jax.Array)) and np.ndim(other) > 0:
+        if (isinstance(other, (tuple, list, np.ndarray)) or _is_jax_array(other)) and np.ndim(other) > 0:
             raise TypeError("combine a Vec with scalars, component-shaped arrays or Vecs only")
         return Vec(op(a, other) for a in self)
 
@@ -89,27 +118,27 @@ class Vec(tuple):
         return Vec(-a for a in self)
 
     def astype(self, dtype):
+        jnp = _jnp()
         return Vec(jnp.asarray(a).astype(dtype) for a in self)
 
     @property
     def dtype(self):
         if isinstance(_first_leaf(self), Traced):
             return np.dtype(np.float64)  # a scalar program computes in Python floats
-        return jnp.result_type(*iter(self))
+        return _jnp().result_type(*iter(self))
 
-    def stacked(self) -> jax.Array:
-        """The components stacked on a last axis: an ordinary (..., n) array."""
+    def stacked(self):
+        """The components stacked on a last axis: an ordinary (..., n) JAX array."""
+        jnp = _jnp()
         return jnp.stack([c.stacked() if isinstance(c, Vec) else jnp.asarray(c) for c in self], -1)
 
-
-jax.tree_util.register_pytree_node(Vec, lambda v: (tuple(v), None), lambda _, children: Vec(children))
 
 
 def as_vec(x) -> Vec:
     """x (..., n) split into its components on the last axis (a Vec stays as it is)."""
     if isinstance(x, Vec):
         return x
-    x = jnp.asarray(x)
+    x = _jnp().asarray(x)
     return Vec(x[..., i] for i in range(x.shape[-1]))
 
 
@@ -129,12 +158,15 @@ class _VecNamespace:
 
     pi = math.pi
     inf = math.inf
-    int32 = jnp.int32
+
+    @property
+    def int32(self):
+        return _jnp().int32
 
     def __getattr__(self, name):
         if name.startswith("__"):
             raise AttributeError(name)
-        f = getattr(jnp, name)
+        f = getattr(_jnp(), name)
         return lambda *args, **kwargs: _componentwise(f, *args, **kwargs)
 
     @staticmethod
@@ -151,6 +183,7 @@ class _VecNamespace:
 
     @staticmethod
     def asarray(a, dtype=None):
+        jnp = _jnp()
         return _componentwise(lambda v: jnp.asarray(v, dtype=dtype), a)
 
 
@@ -192,9 +225,23 @@ def unsupported(name: str) -> UnsupportedName:
 
 
 NUMPY = Namespace("numpy", np)
-JAX_NUMPY = Namespace("jax.numpy", jnp)
-VEC_NAMESPACE = Namespace("a fused kernel's components (Vec)", VEC)
+_LAZY = {"JAX_NUMPY": ("jax.numpy", _jnp), "VEC_NAMESPACE": ("a fused kernel's components (Vec)", lambda: VEC)}
+_MADE: dict[str, Namespace] = {}
 _TRACE_NAMESPACES: dict[int, Namespace] = {}  # one per traced kind's backend, made on first use
+
+
+def _lazy(name: str) -> Namespace:
+    if name not in _MADE:
+        label, backend = _LAZY[name]
+        _MADE[name] = Namespace(label, backend())
+    return _MADE[name]
+
+
+def __getattr__(name: str):
+    """JAX_NUMPY and VEC_NAMESPACE, made on first use (they import JAX)."""
+    if name in _LAZY:
+        return _lazy(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def namespace(*arrays) -> Namespace:
@@ -202,13 +249,25 @@ def namespace(*arrays) -> Namespace:
     TRACE if any argument is a traced number or a Vec of them, of the Vec namespace if any argument
     is a Vec (or holds one as a direct member, as a Tally does), of jax.numpy if any argument or
     pytree leaf is a JAX array, else of numpy."""
-    return _namespace_of(arrays, NUMPY, JAX_NUMPY, VEC_NAMESPACE, _trace_namespace)
+    return _namespace_of(arrays, NUMPY, _jax_namespace, _vec_namespace, _trace_namespace)
 
 
 def array_namespace(*arrays):
     """namespace's choice as the module or object itself (numpy, jax.numpy, VEC or TRACE), every
     name of it: for the package's own code that needs more than a law's names (integer hashing)."""
-    return _namespace_of(arrays, np, jnp, VEC, _trace_backend)
+    return _namespace_of(arrays, np, _jnp, _vec_backend, _trace_backend)
+
+
+def _jax_namespace() -> Namespace:
+    return _lazy("JAX_NUMPY")
+
+
+def _vec_namespace() -> Namespace:
+    return _lazy("VEC_NAMESPACE")
+
+
+def _vec_backend():
+    return VEC
 
 
 def _trace_backend(leaf: Traced):
@@ -223,23 +282,26 @@ def _trace_namespace(leaf: Traced) -> Namespace:
 
 
 def _namespace_of(arrays, numpy_ns, jax_ns, vec_ns, trace_ns):
+    """numpy_ns, or what jax_ns(), vec_ns() or trace_ns(leaf) make (JAX only where its arrays are given)."""
+    jax = sys.modules.get("jax")  # not imported: no argument is a JAX array
     found_jax = False
     for a in arrays:
         if isinstance(a, (Vec, Traced)):
             return _vec_or_traced(a, vec_ns, trace_ns)
-        if isinstance(a, jax.Array):
+        if jax is not None and isinstance(a, jax.Array):
             found_jax = True
         elif isinstance(a, (tuple, list, dict)):
             for v in a.values() if isinstance(a, dict) else a:
                 if isinstance(v, (Vec, Traced)):
                     return _vec_or_traced(v, vec_ns, trace_ns)
-            found_jax = found_jax or any(isinstance(leaf, jax.Array) for leaf in jax.tree_util.tree_leaves(a))
-    return jax_ns if found_jax else numpy_ns
+            found_jax = found_jax or (jax is not None and any(isinstance(leaf, jax.Array)
+                                                              for leaf in jax.tree_util.tree_leaves(a)))
+    return jax_ns() if found_jax else numpy_ns
 
 
 def _vec_or_traced(v, vec_ns, trace_ns):
     leaf = _first_leaf(v)
-    return trace_ns(leaf) if isinstance(leaf, Traced) else vec_ns
+    return trace_ns(leaf) if isinstance(leaf, Traced) else vec_ns()
 
 
 def _first_leaf(v):

@@ -67,18 +67,26 @@ class CellRunner:
         self._cache: collections.OrderedDict = collections.OrderedDict()
         self._video_cache: collections.OrderedDict = collections.OrderedDict()
         self._configs: dict[str, object] = {}
+        self._primed = False
 
     def prime(self) -> None:
-        """Import the simulation's modules and build each map's configuration on the run thread, so that the
-        first click does not wait for them (the server calls it once it listens)."""
-        self._runs.submit(self._prime)
+        """Once: on the run thread, build each map's configuration and run the first cell of the first map that
+        runs (its modules imported, MuJoCo C's loop set up, the run cached), so that the first click does not
+        wait for them.  The server calls it once a page is shown (Bokeh's DocumentReady), so that it does not
+        compete with building and sending the first page (about 1.8 s on the 2-core CPU)."""
+        if not self._primed:
+            self._primed = True
+            self._runs.submit(self._prime, True)
 
-    def _prime(self) -> None:
+    def _prime(self, warm: bool = False) -> None:
         from spong_mj.maps.config import config_from_meta
 
         for name, m in self.maps.items():
-            if refusal(m) is None:
+            if refusal(m) is None and name not in self._configs:
                 self._configs[name] = config_from_meta(m.ds.attrs)
+        if warm and self._configs:
+            name = next(iter(self._configs))
+            self.run(name, {a: 0 for a in self.maps[name].axes})
 
     def close(self) -> None:
         self._runs.shutdown(wait=False, cancel_futures=True)

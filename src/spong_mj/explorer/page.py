@@ -73,6 +73,7 @@ class Page:
         self.runs_div = Div(name="runs", width=560, text=CLICK_HINT)
         self.video_div = Div(name="video", width=340)
         self.message = Div(name="message", width=560, styles={"color": "#b00020"})
+        self.title = Div(text="", name="title")
         self.state = Div(name="state", visible=False)
         self.state.js_on_change("text", CustomJS(code="window.history.replaceState(null, '', cb_obj.text)"))
         for k, heat in enumerate(self.heats):
@@ -82,11 +83,11 @@ class Page:
         self.variable_select.on_change("value", lambda _a, _o, new: self.set_variable(new))
         self.clear_button.on_click(self.clear)
         self.controls = row(self.map_select, self.variable_select, self.clear_button)
-        left = column(Div(text="", name="title"), self.controls, row(*[h.fig for h in self.heats]), self.message)
+        left = column(self.title, self.controls, row(*[h.fig for h in self.heats]), self.message)
         right = column(self.runs_div, self.video_div, *self.traces.values())
-        doc.add_root(column(row(left, right), self.state))
-        doc.title = "spong_mj explorer"
         self.set_mode(self.mode, keep_picks=True)
+        doc.add_root(column(row(left, right), self.state))  # once drawn: the document indexes its models once
+        doc.title = "spong_mj explorer"
         for idx in view.cells[:MAX_RUNS]:
             self.request(self.primary, dict(zip(self.primary.axes, idx)))
 
@@ -124,7 +125,7 @@ class Page:
         linked = mode == "side" and same_axes(*self.maps[:2])  # zoom and pan together over the same axes
         self.heats[1].fig.x_range = self.heats[0].fig.x_range if linked else Range1d(0, 1)
         self.heats[1].fig.y_range = self.heats[0].fig.y_range if linked else Range1d(0, 1)
-        self.doc.select_one({"name": "title"}).text = "<br>".join(html.escape(heading(m)) for m in self.shown())
+        self.title.text = "<br>".join(html.escape(heading(m)) for m in self.shown())
         self.draw()
 
     def _slice_select(self, axis: str) -> Select:
@@ -136,6 +137,8 @@ class Page:
         return select
 
     def set_variable(self, variable: str) -> None:
+        if variable == self.variable:  # set_mode set it and draws itself
+            return
         self.variable = variable
         self.draw(reset_range=False)
 

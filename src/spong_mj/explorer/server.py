@@ -21,6 +21,7 @@ from spong_mj.explorer.views import Map, open_maps, view_from_query
 
 MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
 MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
+PAGE_BUNDLES = ("bokeh", "bokeh-widgets")  # BokehJS and its widgets (the selects, the button): no tables, WebGL, MathJax
 
 
 class Explorer:
@@ -49,6 +50,7 @@ class Explorer:
     def _make_server(self):
         from bokeh.application import Application
         from bokeh.application.handlers.function import FunctionHandler
+        from bokeh.events import DocumentReady
         from bokeh.server.server import BaseServer
         from bokeh.server.tornado import BokehTornado
         from tornado.httpserver import HTTPServer
@@ -59,15 +61,21 @@ class Explorer:
         def make_document(doc) -> None:
             arguments = doc.session_context.request.arguments if doc.session_context else {}
             Page(doc, self.maps, self.runner, view_from_query(arguments, self.maps, MAX_RUNS))
+            doc.on_event(DocumentReady, lambda _event: self.runner.prime())  # the page shown: warm the first click
+
+        class Tornado(BokehTornado):
+            def resources(self, absolute_url=None):
+                """Bokeh's scripts of the page's models only (Bokeh's server sends all five bundles, 4.3 MB)."""
+                every = super().resources(absolute_url)
+                return every.clone(components=[c for c in every.components if c in PAGE_BUNDLES])
 
         origins = {f"{self.host}:{self.port}", f"localhost:{self.port}", f"127.0.0.1:{self.port}"}
-        app = BokehTornado({"/": Application(FunctionHandler(make_document))}, extra_websocket_origins=sorted(origins),
-                           websocket_max_message_size_bytes=MAX_MESSAGE_BYTES)
+        app = Tornado({"/": Application(FunctionHandler(make_document))}, extra_websocket_origins=sorted(origins),
+                      websocket_max_message_size_bytes=MAX_MESSAGE_BYTES)
         http = HTTPServer(app, max_body_size=MAX_BODY_BYTES, max_buffer_size=MAX_BODY_BYTES)
         http.add_sockets(self._sockets)
         self._server = BaseServer(IOLoop.current(), app, http)
         self._server.start()
-        self.runner.prime()
 
     def serve_forever(self, ready=lambda explorer: None) -> None:
         """Serve on the calling (main) thread until Ctrl-C or SIGTERM, then stop cleanly and raise
