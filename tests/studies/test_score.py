@@ -66,6 +66,26 @@ def test_costs_and_performance_score_are_the_leaderboards(model, spong_settings)
     assert online.performance[0] == pytest.approx(score, rel=1e-9) and 0.2 < score < 0.9
 
 
+@pytest.mark.parametrize("joints", [1, 2])
+def test_a_stored_runs_costs_are_the_sample_by_sample_folds_to_the_bit(joints):
+    """costs_of_trajectory (arrays over the samples) gives the floats of observe_costs folded sample by sample
+    (the rollouts' online tally), for runs of every length near n, torques of either sign and zero."""
+    rng = np.random.default_rng(joints)
+    for trial in range(12):
+        n = int(rng.integers(3, 300))
+        x = rng.normal(size=(n + 1 - trial % 3, 4)) * np.array([2.0, 2.0, 5.0, 5.0]) + np.array([np.pi / 2, 0, 0, 0])
+        tau = rng.normal(size=(n + 1, 2) if joints == 2 else (n + 1,)) * (trial % 4 != 0)
+        tau[rng.integers(0, n)] = -0.0
+        spec = leaderboard.CostSpec(n_samples=n, dt=0.002, l1=1.0, l2=2.0, height=float(rng.uniform(-3.0, 3.0)))
+        samples = [tuple(row) for row in tau] if joints == 2 else list(tau)
+        tally = leaderboard.start_costs(x[0], leaderboard.actuated(samples[0]))
+        for k, sample in enumerate(samples[:len(x)]):
+            tally = leaderboard.observe_costs(tally, spec, np.int32(k), x[k], sample)
+        folded, got = leaderboard.finish_costs(tally, spec)._asdict(), leaderboard.costs_of_trajectory(x, tau, spec)._asdict()
+        for name, value in folded.items():
+            assert np.asarray(got[name]).tobytes() == np.asarray(value).tobytes(), (trial, name)
+
+
 def test_costs_over_both_joints_are_the_leaderboards_and_an_elbow_alone_is_the_same_to_the_bit():
     """The general definitions (a double pendulum's two motors): energy, torque cost and smoothness sum over
     both joints, as DFKI's code does; with the shoulder's torque zero they are the acrobot's, bit for bit."""

@@ -220,10 +220,36 @@ def performance_score(costs: dict, normalize: dict) -> np.ndarray:
 
 def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
     """The same costs from a stored run (x (n+1, 4); applied tau (n+1,), the elbow's, or (n+1, 2), both
-    joints'; n = spec.n_samples steps)."""
-    tau = np.asarray(tau)
-    samples = [tuple(row) for row in tau] if tau.ndim == 2 else list(tau)
-    tally = start_costs(np.asarray(x[0]), actuated(samples[0]))
-    for k, sample in enumerate(samples[:len(x)]):
-        tally = observe_costs(tally, spec, np.int32(k), np.asarray(x[k]), sample)
-    return finish_costs(tally, spec)
+    joints'; n = spec.n_samples steps): `observe_costs` over every sample as arrays over the samples, the sums
+    accumulated in the fold's order (so the same floats as the sample-by-sample fold)."""
+    tau = np.asarray(tau, float)
+    joints = actuated((0.0, 0.0) if tau.ndim == 2 else 0.0)
+    taus = tau.reshape(len(tau), -1)
+    k_end = min(len(taus), len(x))
+    x, taus = np.asarray(x, float)[:k_end], taus[:k_end]
+    n, k = spec.n_samples, np.arange(k_end)
+    inner, later = k <= n - 2, (k >= 1) & (k <= n - 1)
+    q_prev = np.concatenate([x[:1, :2], x[:-1, :2]])  # the previous sample's angles (x0's at k = 0)
+    tau_prev = np.concatenate([np.zeros_like(taus[:1]), taus[:-1]])
+    zero = 0.0 * taus[:, 0]  # the fold's zero: the sample's first torque times 0.0, its sign included
+    start = 0.0 * x[0, 0]  # start_costs' zero
+
+    def total(terms):
+        return np.add.accumulate(np.concatenate([[start], terms]))[-1]  # ((start + t0) + t1) + ...
+
+    work = reduce(add, [np.abs((x[:, j] - q_prev[:, j]) * tau_prev[:, i]) for i, j in enumerate(joints)])
+    d = taus - tau_prev
+    up = tip_height(x, spec.l1, spec.l2) > spec.height
+    down = np.nonzero((k >= 1) & inner & ~up)[0]
+    return finish_costs(CostTally(
+        q_prev=None, tau_prev=None,
+        energy=total(np.where(later, work, zero)),
+        tau_cost=total(np.where(inner, reduce(add, [taus[:, i] * taus[:, i] for i in range(len(joints))]) * spec.dt,
+                                zero)),
+        velocity_cost=total(np.where(inner, (x[:, 2] ** 2 + x[:, 3] ** 2) * spec.dt, zero)),
+        d_sum=tuple(total(np.where(later, d[:, i], zero)) for i in range(len(joints))),
+        d_sq=tuple(total(np.where(later, d[:, i] * d[:, i], zero)) for i in range(len(joints))),
+        k_down=np.int32(down[-1] if len(down) else 0),
+        up_last=np.bool_(up[n - 2] if 0 <= n - 2 < k_end else False),
+        final_ok=np.bool_(in_final_box(x[n]) if n < k_end else False),
+    ), spec)
