@@ -223,7 +223,7 @@ def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
     joints'; n = spec.n_samples steps): `observe_costs` over every sample as arrays over the samples, the sums
     accumulated in the fold's order (so the same floats as the sample-by-sample fold)."""
     tau = np.asarray(tau, float)
-    joints = actuated((0.0, 0.0) if tau.ndim == 2 else 0.0)
+    joints = actuated((0.0, 0.0) if tau.ndim == 2 else 0.0)  # as observe_costs reads them from a sample
     taus = tau.reshape(len(tau), -1)
     k_end = min(len(taus), len(x))
     x, taus = np.asarray(x, float)[:k_end], taus[:k_end]

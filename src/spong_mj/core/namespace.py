@@ -19,8 +19,9 @@ same on all four, so that a law that runs on one engine runs on every engine; an
 other name is refused with an `InputError` (`spong_mj.core.errors.UnsupportedName`) that
 lists them.
 
-JAX is imported only when a JAX array, a Vec of its arrays or jax.numpy is asked for: NumPy input needs no JAX
-(a MuJoCo C run, a page of the explorer), and no JAX array can exist before JAX is imported.
+JAX is imported only when a JAX array, a Vec or jax.numpy is asked for: NumPy input needs no JAX (so the laws,
+the model and the map analysis import none, nor does the explorer's page), and no JAX array can exist before
+JAX is imported.
 """
 
 from __future__ import annotations
@@ -131,7 +132,6 @@ class Vec(tuple):
         """The components stacked on a last axis: an ordinary (..., n) JAX array."""
         jnp = _jnp()
         return jnp.stack([c.stacked() if isinstance(c, Vec) else jnp.asarray(c) for c in self], -1)
-
 
 
 def as_vec(x) -> Vec:
