@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from commands import run_fresh_python
 
 from spong_mj.cli.sweep import main
 from spong_mj.control import metrics
@@ -238,3 +239,34 @@ def test_the_disturbed_kernel_lowers_to_a_valid_triton_module(model, monkeypatch
         runner, _ = score_runner(model, "pallas", 0.01)
         shapes = {n: jax.ShapeDtypeStruct((256,), input_dtype(n, jnp.float32)) for n in runner.cells.names()}
         assert lower_for_cuda_and_verify(monkeypatch, runner, shapes) == 1
+
+
+THREADS_MAKE_VECS = """
+import concurrent.futures, threading, time
+from spong_mj.core.namespace import Vec
+import jax
+import jax.numpy as jnp
+register = jax.tree_util.register_pytree_node
+
+def slow_register(*args, **kwargs):  # a registration long enough for every other thread to arrive meanwhile
+    time.sleep(0.3)
+    return register(*args, **kwargs)
+
+jax.tree_util.register_pytree_node = slow_register
+barrier = threading.Barrier(8)
+
+def make(i):
+    barrier.wait()  # every thread makes its first Vec at once, the first ones since JAX's import
+    return jax.vmap(lambda a: Vec((a, a + i)))(jnp.arange(2.0))[..., 1].tolist()
+
+with concurrent.futures.ThreadPoolExecutor(8) as pool:
+    print(list(pool.map(make, range(8))))
+"""
+
+
+def test_vecs_first_made_on_several_threads_at_once_register_once():
+    """Vec becomes a pytree once, whichever thread makes the first Vec after JAX's import (the score's groups
+    are traced on threads)."""
+    proc = run_fresh_python(THREADS_MAKE_VECS)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == str([[float(i), 1.0 + i] for i in range(8)])

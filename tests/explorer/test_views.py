@@ -285,3 +285,4 @@ def test_the_page_and_the_laws_import_no_jax_until_a_jax_array_is_met():
     Vecs are pytrees."""
     proc = run_fresh_python(NO_JAX_PAGE, MAP)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
+

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import operator
 import sys
+import threading
 
 import numpy as np
 
@@ -46,12 +47,14 @@ SUPPORTED = CONSTANTS + FUNCTIONS + ARRAYS
 
 
 def _jax():
-    """JAX, with Vec registered as a pytree (once)."""
+    """JAX, with Vec registered as a pytree (once, under a lock: batches are traced on several threads)."""
     import jax
 
     if not _VEC_PYTREE:
-        _VEC_PYTREE.append(True)
-        jax.tree_util.register_pytree_node(Vec, lambda v: (tuple(v), None), lambda _, children: Vec(children))
+        with _REGISTERING:
+            if not _VEC_PYTREE:
+                jax.tree_util.register_pytree_node(Vec, lambda v: (tuple(v), None), lambda _, children: Vec(children))
+                _VEC_PYTREE.append(True)
     return jax
 
 
@@ -65,6 +68,7 @@ def _is_jax_array(a) -> bool:
 
 
 _VEC_PYTREE: list[bool] = []  # [True] once Vec is a registered pytree
+_REGISTERING = threading.Lock()
 
 
 class Vec(tuple):
