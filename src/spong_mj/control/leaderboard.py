@@ -220,36 +220,29 @@ def performance_score(costs: dict, normalize: dict) -> np.ndarray:
 
 def costs_of_trajectory(x, tau, spec: CostSpec) -> Costs:
     """The same costs from a stored run (x (n+1, 4); applied tau (n+1,), the elbow's, or (n+1, 2), both
-    joints'; n = spec.n_samples steps): `observe_costs` over every sample as arrays over the samples, the sums
-    accumulated in the fold's order (so the same floats as the sample-by-sample fold)."""
+    joints'; n = spec.n_samples steps): `observe_costs` of every sample at once (each given its previous sample),
+    the terms then summed in the fold's order, so the same floats as the sample-by-sample fold."""
     tau = np.asarray(tau, float)
-    joints = actuated((0.0, 0.0) if tau.ndim == 2 else 0.0)  # as observe_costs reads them from a sample
-    taus = tau.reshape(len(tau), -1)
-    k_end = min(len(taus), len(x))
-    x, taus = np.asarray(x, float)[:k_end], taus[:k_end]
-    n, k = spec.n_samples, np.arange(k_end)
-    inner, later = k <= n - 2, (k >= 1) & (k <= n - 1)
-    q_prev = np.concatenate([x[:1, :2], x[:-1, :2]])  # the previous sample's angles (x0's at k = 0)
-    tau_prev = np.concatenate([np.zeros_like(taus[:1]), taus[:-1]])
-    zero = 0.0 * taus[:, 0]  # the fold's zero: the sample's first torque times 0.0, its sign included
-    start = 0.0 * x[0, 0]  # start_costs' zero
+    k_end = min(len(tau), len(x))
+    x, tau = np.asarray(x, float)[:k_end], tau[:k_end]
+    taus = tuple(tau.T) if tau.ndim == 2 else (tau,)
+    samples = taus if tau.ndim == 2 else tau  # every sample's torques, as observe_costs takes one
+    start = start_costs(x[0], actuated(samples))
+    terms = np.full(k_end, -0.0)  # the identity of +: observe_costs then returns each sample's own term
+    prior = CostTally(
+        q_prev=tuple(np.concatenate([[q], x[:-1, j]]) for j, q in enumerate(start.q_prev)),
+        tau_prev=tuple(np.concatenate([[p], t[:-1]]) for p, t in zip(start.tau_prev, taus)),
+        energy=terms, tau_cost=terms, velocity_cost=terms, d_sum=(terms,) * len(taus), d_sq=(terms,) * len(taus),
+        k_down=np.zeros(k_end, np.int32), up_last=np.zeros(k_end, bool), final_ok=np.zeros(k_end, bool))
+    each = observe_costs(prior, spec, np.arange(k_end), x, samples)
 
-    def total(terms):
-        return np.add.accumulate(np.concatenate([[start], terms]))[-1]  # ((start + t0) + t1) + ...
+    def total(first, per_sample):
+        return np.add.accumulate(np.concatenate([[first], per_sample]))[-1]  # ((first + t0) + t1) + ...
 
-    work = reduce(add, [np.abs((x[:, j] - q_prev[:, j]) * tau_prev[:, i]) for i, j in enumerate(joints)])
-    d = taus - tau_prev
-    up = tip_height(x, spec.l1, spec.l2) > spec.height
-    down = np.nonzero((k >= 1) & inner & ~up)[0]
     return finish_costs(CostTally(
-        q_prev=None, tau_prev=None,
-        energy=total(np.where(later, work, zero)),
-        tau_cost=total(np.where(inner, reduce(add, [taus[:, i] * taus[:, i] for i in range(len(joints))]) * spec.dt,
-                                zero)),
-        velocity_cost=total(np.where(inner, (x[:, 2] ** 2 + x[:, 3] ** 2) * spec.dt, zero)),
-        d_sum=tuple(total(np.where(later, d[:, i], zero)) for i in range(len(joints))),
-        d_sq=tuple(total(np.where(later, d[:, i] * d[:, i], zero)) for i in range(len(joints))),
-        k_down=np.int32(down[-1] if len(down) else 0),
-        up_last=np.bool_(up[n - 2] if 0 <= n - 2 < k_end else False),
-        final_ok=np.bool_(in_final_box(x[n]) if n < k_end else False),
+        q_prev=None, tau_prev=None, energy=total(start.energy, each.energy),
+        tau_cost=total(start.tau_cost, each.tau_cost), velocity_cost=total(start.velocity_cost, each.velocity_cost),
+        d_sum=tuple(map(total, start.d_sum, each.d_sum)), d_sq=tuple(map(total, start.d_sq, each.d_sq)),
+        k_down=np.int32(each.k_down.max()),  # the last sample below the line (0: none)
+        up_last=each.up_last.any(), final_ok=each.final_ok.any(),  # set at one sample only
     ), spec)

@@ -26,6 +26,7 @@ JAX is imported.
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 import sys
@@ -50,11 +51,12 @@ def _jax():
     """JAX, with Vec registered as a pytree (once, under a lock: batches are traced on several threads)."""
     import jax
 
-    if not _VEC_PYTREE:
+    global _vec_registered
+    if not _vec_registered:
         with _REGISTERING:
-            if not _VEC_PYTREE:
+            if not _vec_registered:
                 jax.tree_util.register_pytree_node(Vec, lambda v: (tuple(v), None), lambda _, children: Vec(children))
-                _VEC_PYTREE.append(True)
+                _vec_registered = True
     return jax
 
 
@@ -67,7 +69,7 @@ def _is_jax_array(a) -> bool:
     return jax is not None and isinstance(a, jax.Array)
 
 
-_VEC_PYTREE: list[bool] = []  # [True] once Vec is a registered pytree
+_vec_registered = False  # Vec is a registered pytree
 _REGISTERING = threading.Lock()
 
 
@@ -77,7 +79,7 @@ class Vec(tuple):
     __slots__ = ()
 
     def __new__(cls, components=()):
-        if not _VEC_PYTREE and "jax" in sys.modules:  # a Vec JAX may meet: a pytree before JAX sees it
+        if not _vec_registered and "jax" in sys.modules:  # a Vec JAX may meet: a pytree before JAX sees it
             _jax()
         return tuple.__new__(cls, components)
 
@@ -229,22 +231,25 @@ def unsupported(name: str) -> UnsupportedName:
 
 
 NUMPY = Namespace("numpy", np)
-_LAZY = {"JAX_NUMPY": ("jax.numpy", _jnp), "VEC_NAMESPACE": ("a fused kernel's components (Vec)", lambda: VEC)}
-_MADE: dict[str, Namespace] = {}
 _TRACE_NAMESPACES: dict[int, Namespace] = {}  # one per traced kind's backend, made on first use
 
 
-def _lazy(name: str) -> Namespace:
-    if name not in _MADE:
-        label, backend = _LAZY[name]
-        _MADE[name] = Namespace(label, backend())
-    return _MADE[name]
+@functools.cache
+def _jax_namespace() -> Namespace:
+    return Namespace("jax.numpy", _jnp())
+
+
+@functools.cache
+def _vec_namespace() -> Namespace:
+    return Namespace("a fused kernel's components (Vec)", VEC)
 
 
 def __getattr__(name: str):
     """JAX_NUMPY and VEC_NAMESPACE, made on first use (they import JAX)."""
-    if name in _LAZY:
-        return _lazy(name)
+    if name == "JAX_NUMPY":
+        return _jax_namespace()
+    if name == "VEC_NAMESPACE":
+        return _vec_namespace()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -260,14 +265,6 @@ def array_namespace(*arrays):
     """namespace's choice as the module or object itself (numpy, jax.numpy, VEC or TRACE), every
     name of it: for the package's own code that needs more than a law's names (integer hashing)."""
     return _namespace_of(arrays, np, _jnp, _vec_backend, _trace_backend)
-
-
-def _jax_namespace() -> Namespace:
-    return _lazy("JAX_NUMPY")
-
-
-def _vec_namespace() -> Namespace:
-    return _lazy("VEC_NAMESPACE")
 
 
 def _vec_backend():
