@@ -31,7 +31,7 @@ ROBUST = ROOT / "sweeps" / "robust_pfl1.npz"
 
 def page(maps, view=View()):
     maps = open_maps(maps)
-    return Page(Document(), maps, CellRunner(maps, video=False), view)
+    return Page(maps, CellRunner(maps, video=False), view).attach(Document())
 
 
 def shown(heat) -> np.ndarray:
@@ -217,6 +217,30 @@ def test_clicked_runs_overlay_up_to_four_each_in_a_slot_of_its_own():
     assert p.runs == [] and all(len(slot.data["t"]) == 0 for slot in p.slots)
 
 
+def test_the_first_document_holds_the_heatmap_and_the_time_plots_follow_once_shown():
+    from bokeh.events import DocumentReady
+
+    from spong_mj.explorer.figures import TRACES
+    from spong_mj.explorer.page import MAX_RUNS
+
+    p = page([MAP])
+    names = {m.name for m in p.doc.models}
+    assert "heatmap-image" in names and "heatmap-2-figure" not in names  # one map: no second heatmap
+    assert not any(n and n.startswith("trace-") for n in names)
+    p.doc.callbacks.trigger_event(DocumentReady())  # the browser has shown the page
+    lines = {name: p.doc.get_model_by_name(f"trace-{name}").renderers for name, _, _ in TRACES}
+    assert {name: len(r) for name, r in lines.items()} == {name: MAX_RUNS * len(keys) for name, _, keys in TRACES}
+    assert [r.data_source for r in lines["angles"][::2]] == p.slots  # q1 of each slot, in its colour
+    p.doc.callbacks.trigger_event(DocumentReady())  # once
+    assert len(p.doc.get_model_by_name("trace-angles").renderers) == 2 * MAX_RUNS
+    # a run shown before the page was (a shared link's cells): the time plots come with it
+    q = page([MAP])
+    q.show_run(q.runner.run(q.maps[0].name, {"kp": 18, "kd": 14}))
+    assert len(q.doc.get_model_by_name("trace-torque").renderers) == MAX_RUNS
+    np.testing.assert_array_equal(q.slots[0].data["tau"], q.runs[0][1].samples["tau"])
+    assert "heatmap-2-figure" in {m.name for m in page([MAP, MAP]).doc.models}
+
+
 def test_every_keyword_of_explore_has_its_flag_and_every_flag_its_keyword():
     import inspect
 
@@ -264,7 +288,7 @@ from spong_mj.explorer.views import View, open_maps
 import spong_mj.control.laws, spong_mj.maps.analysis
 
 maps = open_maps([sys.argv[1]])
-Page(Document(), maps, CellRunner(maps, video=False), View())
+Page(maps, CellRunner(maps, video=False), View()).attach(Document())
 early = Vec((np.zeros(3), np.ones(3)))  # a Vec made before JAX is imported
 assert namespace(np.zeros(4)) is NUMPY and namespace(early[..., 0], np.ones(2)) is NUMPY
 assert "jax" not in sys.modules, "JAX was imported"

@@ -13,7 +13,7 @@ import functools
 import html
 
 import numpy as np
-from bokeh.events import RangesUpdate, Tap
+from bokeh.events import DocumentReady, RangesUpdate, Tap
 from bokeh.layouts import column, row
 from bokeh.models import Button, ColumnDataSource, CustomJS, Div, Range1d, Select
 
@@ -40,6 +40,7 @@ from spong_mj.explorer.views import (
 MAX_RUNS = 4  # runs overlaid in the time plots
 MAX_MARKED = 5000  # disagreeing cells marked one by one (more: counted in the title)
 CLICK_HINT = "<i>click a cell: it runs on MuJoCo C here</i>"
+TITLE = "spong_mj explorer"  # the tab's
 
 
 def heading(m: Map) -> str:
@@ -55,8 +56,10 @@ def heading(m: Map) -> str:
 class Page:
     """The document of one tab: its controls, heatmaps, time plots, runs and the view in its URL."""
 
-    def __init__(self, doc, maps: list[Map], runner: CellRunner, view: View):
-        self.doc, self.maps, self.runner = doc, maps, runner
+    def __init__(self, maps: list[Map], runner: CellRunner, view: View):
+        """The page's models, in no document yet (so they may be built on another thread); `attach` shows them."""
+        self.doc = None
+        self.maps, self.runner, self.view = maps, runner, view
         self.mode = view.map
         self.variable = view.variable or self.primary.default_variable()
         self.picks = dict(view.picks)
@@ -67,9 +70,14 @@ class Page:
         self.map_select = Select(title="map", value=self.mode, options=modes, name="map-select", width=260)
         self.variable_select = Select(title="variable", name="variable-select", width=200)
         self.clear_button = Button(label="clear runs", name="clear", width=100, align="end")
-        self.heats = [Heatmap("heatmap"), Heatmap("heatmap-2")]
-        self.traces = trace_figures()
-        self.slots = [self._slot(RUN_COLORS[k]) for k in range(MAX_RUNS)]
+        # the second heatmap (two maps side by side) only where two maps are named: a page's models are built,
+        # sent and drawn by the browser before the heatmap shows
+        self.heats = [Heatmap("heatmap")] + ([Heatmap("heatmap-2")] if len(maps) > 1 else [])
+        # the time plots (half of the page's models: built, sent and laid out by the browser before its heatmap
+        # shows) come once the page is shown (`add_time_plots`), with a data source per run slot
+        self.traces: dict[str, object] = {}
+        self.slots = [ColumnDataSource({"t": [], "q1": [], "q2": [], "tau": [], "energy": [], "mode": []})
+                      for _ in range(MAX_RUNS)]
         self.runs_div = Div(name="runs", width=560, text=CLICK_HINT)
         self.video_div = Div(name="video", width=340)
         self.message = Div(name="message", width=560, styles={"color": "#b00020"})
@@ -84,12 +92,20 @@ class Page:
         self.clear_button.on_click(self.clear)
         self.controls = row(self.map_select, self.variable_select, self.clear_button)
         left = column(self.title, self.controls, row(*[h.fig for h in self.heats]), self.message)
-        right = column(self.runs_div, self.video_div, *self.traces.values())
+        self.right = right = column(self.runs_div, self.video_div)
         self.set_mode(self.mode, keep_picks=True)
-        doc.add_root(column(row(left, right), self.state))  # once drawn: the document indexes its models once
-        doc.title = "spong_mj explorer"
-        for idx in view.cells[:MAX_RUNS]:
+        self.root = column(row(left, right), self.state)
+
+    def attach(self, doc) -> "Page":
+        """Show the page in the tab's document (once drawn: the document indexes its models once) and run the
+        cells its view names."""
+        self.doc = doc
+        doc.add_root(self.root)
+        doc.title = TITLE
+        doc.on_event(DocumentReady, lambda _event: self.add_time_plots())
+        for idx in self.view.cells[:MAX_RUNS]:
             self.request(self.primary, dict(zip(self.primary.axes, idx)))
+        return self
 
     # --- what is shown ----------------------------------------------------------------------------------------
 
@@ -100,13 +116,17 @@ class Page:
     def shown(self) -> list[Map]:
         return self.maps[:2] if self.mode == "side" else [self.primary]
 
-    def _slot(self, color: str) -> ColumnDataSource:
-        """The data source of one run's lines in the time plots (empty until a run takes it)."""
-        source = ColumnDataSource({"t": [], "q1": [], "q2": [], "tau": [], "energy": [], "mode": []})
-        for name, _, keys in TRACES:
-            for k, dash in zip(keys, ("solid", "dashed")):
-                self.traces[name].line("t", k, source=source, color=color, line_dash=dash, line_width=1.6)
-        return source
+    def add_time_plots(self) -> None:
+        """The time plots, each slot's lines in its colour (q1 solid, q2 dashed), below the runs; once."""
+        if self.traces:
+            return
+        self.traces = trace_figures()
+        for slot, source in enumerate(self.slots):
+            for name, _, keys in TRACES:
+                for k, dash in zip(keys, ("solid", "dashed")):
+                    self.traces[name].line("t", k, source=source, color=RUN_COLORS[slot], line_dash=dash,
+                                           line_width=1.6)
+        self.right.children = [*self.right.children, *self.traces.values()]
 
     def set_mode(self, mode: str, keep_picks: bool = False) -> None:
         self.mode = mode
@@ -121,10 +141,11 @@ class Page:
             self.picks = {}
         slices = [self._slice_select(a) for a in self.primary.slice_axes() if len(self.primary.coords(a)) > 1]
         self.controls.children = [self.map_select, self.variable_select, *slices, self.clear_button]
-        self.heats[1].fig.visible = mode == "side"
-        linked = mode == "side" and same_axes(*self.maps[:2])  # zoom and pan together over the same axes
-        self.heats[1].fig.x_range = self.heats[0].fig.x_range if linked else Range1d(0, 1)
-        self.heats[1].fig.y_range = self.heats[0].fig.y_range if linked else Range1d(0, 1)
+        if len(self.heats) > 1:
+            self.heats[1].fig.visible = mode == "side"
+            linked = mode == "side" and same_axes(*self.maps[:2])  # zoom and pan together over the same axes
+            self.heats[1].fig.x_range = self.heats[0].fig.x_range if linked else Range1d(0, 1)
+            self.heats[1].fig.y_range = self.heats[0].fig.y_range if linked else Range1d(0, 1)
         self.title.text = "<br>".join(html.escape(heading(m)) for m in self.shown())
         self.draw()
 
@@ -251,6 +272,7 @@ class Page:
             slot = min(set(range(MAX_RUNS)) - {k for k, _ in self.runs})
             self.runs.append((slot, run))
             self.slots[slot].data = dict(run.samples)
+        self.add_time_plots()  # where the page was not shown yet
         t = run.samples["t"]
         self.traces["angles"].x_range.update(start=float(t[0]), end=float(t[-1]))
         rows = []

@@ -9,6 +9,7 @@ websocket message sizes; runs and videos in flight, `spong_mj.explorer.cells`).
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import errno
 import signal
 import threading
@@ -43,6 +44,7 @@ class Explorer:
         self.host = host
         self.url = f"http://{host if ':' not in host else f'[{host}]'}:{self.port}/"
         self.runner = CellRunner(maps, video=video)
+        self._builder = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="spong_mj-page")  # tabs' pages
         self._server = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -56,11 +58,21 @@ class Explorer:
         from tornado.httpserver import HTTPServer
         from tornado.ioloop import IOLoop
 
-        from spong_mj.explorer.page import MAX_RUNS, Page
+        from spong_mj.explorer.page import MAX_RUNS, TITLE, Page
 
         def make_document(doc) -> None:
+            """The tab's document: its page's models built on a worker thread while the page's HTML goes out and
+            the browser loads Bokeh's scripts (served by this loop), attached once built, before the browser asks
+            for them (its first message waits for the attach)."""
             arguments = doc.session_context.request.arguments if doc.session_context else {}
-            Page(doc, self.maps, self.runner, view_from_query(arguments, self.maps, MAX_RUNS))
+            view = view_from_query(arguments, self.maps, MAX_RUNS)
+            doc.title = TITLE
+            built = self._builder.submit(Page, self.maps, self.runner, view)
+
+            async def attach():  # under the document's lock: the browser's first message waits for it
+                (await asyncio.wrap_future(built)).attach(doc)
+
+            doc.add_next_tick_callback(attach)
             doc.on_event(DocumentReady, lambda _event: self.runner.prime())  # the page shown: warm the first click
 
         class Tornado(BokehTornado):
@@ -132,6 +144,7 @@ class Explorer:
             self._server.unlisten()
             self._server = None
         self.runner.close()
+        self._builder.shutdown(wait=False, cancel_futures=True)
         if self._loop is not None and not self._loop.is_closed():
             self._loop.close()
 
