@@ -42,9 +42,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from spong_mj.control.metrics import SuccessRule  # noqa: E402
 from spong_mj.control.supervisor import ControllerConfig, compile_controller  # noqa: E402
+from spong_mj.core.steps import steps_for  # noqa: E402
 from spong_mj.engines._compile import c_compiler as native  # noqa: E402
 from spong_mj.engines.mujoco_c import simulate_mujoco  # noqa: E402
-from spong_mj.engines.rollout import steps_for  # noqa: E402
 from spong_mj.model.mjcf import load_model  # noqa: E402
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])

@@ -248,8 +248,9 @@ def test_a_repeated_mjx_map_loads_its_program_without_building_an_mjx_model(tmp_
 
 @pytest.mark.slow
 def test_a_repeated_simulate_reads_the_riccati_solution_and_imports_no_scipy(tmp_path):
-    """`simulate` on MuJoCo C starts no JAX backend, so with the LQR's Riccati solution kept (the compile
-    cache's folder) a repeated command imports no scipy.linalg (0.1-0.3 s) and gives the same trajectory.
+    """`simulate` on MuJoCo C imports no JAX (the compile cache set in JAX's environment variables), so with
+    the LQR's Riccati solution kept (the compile cache's folder) a repeated command imports no scipy.linalg
+    (0.1-0.3 s) and gives the same trajectory.
     (A map on the CPU imports it all the same: jax.export loads LAPACK from scipy for CPU programs.)"""
     env = {**os.environ, "SPONG_MJ_COMPILE_CACHE": str(tmp_path / "cache")}
     env.pop("JAX_ENABLE_X64", None)
@@ -261,11 +262,40 @@ def test_a_repeated_simulate_reads_the_riccati_solution_and_imports_no_scipy(tmp
         assert proc.returncode == 0, proc.stderr[-2000:]
         imports.append({line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines()
                         if line.startswith("import time:")})
-    assert "mujoco" in imports[1] and "jax" in imports[1]  # the log is the command's imports
+    assert "mujoco" in imports[1] and not {"jax"} & (imports[0] | imports[1])  # the log is the command's imports
     assert ["scipy.linalg" in names for names in imports] == [True, False]
     first, second = (np.load(tmp_path / f"t{i}.npz") for i in range(2))
     for name in ("t", "q1", "q2", "dq1", "dq2", "tau", "mode"):
         np.testing.assert_array_equal(second[name], first[name])
+
+
+CACHE_BEFORE_JAX = """
+import os, sys
+from spong_mj.core.caches import default_folder, use_compile_cache
+folder = use_compile_cache()
+assert "jax" not in sys.modules
+import jax
+print(folder, default_folder(), jax.config.jax_compilation_cache_dir,
+      jax.config.jax_persistent_cache_min_compile_time_secs)
+"""
+
+
+def test_the_compile_cache_turned_on_before_jax_is_imported_is_jaxs_once_imported(tmp_path):
+    """use_compile_cache() where JAX is not imported (a MuJoCo C command) sets JAX's environment variables: JAX,
+    imported after, has the folder and the threshold the call gives; a folder the user chose stays theirs."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+
+    def run(**extra):
+        proc = subprocess.run([sys.executable, "-c", CACHE_BEFORE_JAX], capture_output=True, text=True,
+                              env={**env, **extra})
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return proc.stdout.split()
+
+    ours = str(tmp_path / "ours")
+    assert run(SPONG_MJ_COMPILE_CACHE=ours) == [ours, f"{ours}/spong_mj-programs", ours, "0.0"]
+    theirs = str(tmp_path / "theirs")
+    assert run(SPONG_MJ_COMPILE_CACHE="", JAX_COMPILATION_CACHE_DIR=theirs) == [
+        theirs, f"{theirs}/spong_mj-programs", theirs, "1.0"]
 
 
 @pytest.mark.slow

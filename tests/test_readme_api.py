@@ -23,8 +23,8 @@ from spong_mj.core.namespace import JAX_NUMPY, NUMPY, SUPPORTED, VEC, Vec, as_ve
 from spong_mj.engines._compile import c_compiler as native
 from spong_mj.engines._compile.c_emitter import C_PRELUDE, NoCForm, c_function
 from spong_mj.engines._compile.tracer import TRACE, scalar_program
-from spong_mj.engines.rollout import simulate as run_loop
 from spong_mj.engines.simulation import DEFAULT_X0
+from spong_mj.engines.trajectory import simulate as run_loop
 
 # --- item 1: simulate("pfl1", kp=40, kd=8, duration=4.0) is the command's run --------------------------
 

@@ -53,7 +53,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     **{name: ("spong_mj.control.supervisor", name) for name in ("ControllerConfig", "Capture")},
     "SuccessRule": ("spong_mj.control.metrics", "SuccessRule"),
     "simulate": ("spong_mj.engines.simulation", "simulate"),
-    "Trajectory": ("spong_mj.engines.rollout", "Trajectory"),
+    "Trajectory": ("spong_mj.engines.trajectory", "Trajectory"),
     "gain_map": ("spong_mj.maps.gain_map", "gain_map"),
     **{name: ("spong_mj.maps.config", name) for name in ("sweep_config", "SweepConfig", "config_from_meta")},
     **{name: ("spong_mj.maps.files", name) for name in ("open_map", "save_map")},

@@ -320,7 +320,7 @@ def test_23_runs_folder_ignored():
 
 def test_24_results_name_the_model_without_a_machine_path(work, model, tmp_path, monkeypatch):
     from spong_mj.control.supervisor import ControllerConfig
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
     from spong_mj.maps.files import load_trajectory, save_trajectory
     from spong_mj.model.mjcf import load_model
 

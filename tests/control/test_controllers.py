@@ -13,7 +13,7 @@ from spong_mj.control.laws import lqr_torque, lyapunov_value, pfl1_torque, pfl2_
 from spong_mj.control.supervisor import BALANCE, SWING, Capture, ControllerConfig, compile_controller, next_mode, torque
 from spong_mj.core.errors import InputError
 from spong_mj.engines.mjx_terms import terms_at
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 from spong_mj.model import analytic
 
 

@@ -23,7 +23,7 @@ from spong_mj.engines import mujoco_c as cloop
 from spong_mj.engines._compile import c_compiler as native
 from spong_mj.engines._compile.c_emitter import C_FAULTS, C_PRELUDE, NoCForm, c_function
 from spong_mj.engines._compile.tracer import external, scalar_program
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
 from model_edits import odd_motor, springs_and_dampers, variant  # noqa: E402

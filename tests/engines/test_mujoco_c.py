@@ -26,7 +26,7 @@ from spong_mj.engines.mjx_terms import (
     mujoco_accelerations,
     set_state,
 )
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 from spong_mj.model import analytic
 from spong_mj.model.coords import mujoco_to_paper, paper_to_mujoco
 
@@ -198,6 +198,50 @@ def test_a_diverged_rollout_stops_and_is_padded_as_before(model):
     assert_same_run(traj, ref)
     assert np.all(np.isnan(traj.x[n:])) and np.all(np.isnan(traj.tau[n:])) and np.all(np.isnan(traj.energy[n:]))
     assert np.all(traj.mode[n:] == traj.mode[n - 1])
+
+
+# `simulate` on MuJoCo C with a plant of its own, every kind of disturbance, a box capture and a torque limit, and a
+# cell of `reference` (a map) as the explorer re-runs it
+MUJOCO_C_RUNS = """
+import spong_mj as sm
+from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.views import open_maps
+
+disturbances = sm.Disturbances(delay=0.01, damping=(0.05, 0.0), coulomb=(0.0, 0.1), motor_inertia=1e-3,
+                               position_noise=1e-3, pulses=sm.Pulses(), seed=3)
+runs = [sm.simulate("pfl1", engine="mujoco", duration=3.0, feedback="zoh", plant_set={"m2": 1.1},
+                    disturbances=disturbances),
+        sm.simulate("energy", engine="mujoco", duration=3.0, capture="box:0.3,1.5", torque_limit=30.0)]
+maps = open_maps([reference])
+runs.append(CellRunner(maps, video=False).run(maps[0].name, {"kp": 18, "kd": 14}).trajectory)
+arrays = [a for run in runs for a in (run.x, run.tau, run.mode, run.energy)]
+"""
+NO_JAX_RUNS = """
+import sys
+import numpy as np
+reference = sys.argv[2]
+""" + MUJOCO_C_RUNS + """
+assert "jax" not in sys.modules, "JAX was imported"
+np.savez(sys.argv[1], *arrays)
+"""
+
+
+@pytest.mark.slow
+def test_a_mujoco_c_run_imports_no_jax_and_gives_the_runs_of_a_process_with_jax(tmp_path):
+    """MUJOCO_C_RUNS in a fresh process import no JAX and give the same runs, bit for bit, as in this process
+    (JAX imported)."""
+    import subprocess
+
+    reference = str(Path(__file__).parents[2] / "sweeps" / "reference" / "default_pfl1.npz")
+    proc = subprocess.run([sys.executable, "-c", NO_JAX_RUNS, str(tmp_path / "runs.npz"), reference],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    here = {"reference": reference}
+    exec(MUJOCO_C_RUNS, here)
+    there = np.load(tmp_path / "runs.npz")
+    assert len(there.files) == len(here["arrays"]) == 12
+    for i, a in enumerate(here["arrays"]):
+        assert there[f"arr_{i}"].tobytes() == np.asarray(a).tobytes(), i
 
 
 def test_a_jax_trajectory_names_its_path(model):

@@ -11,7 +11,8 @@ from spong_mj.control.metrics import SuccessRule, verdict_of_trajectory
 from spong_mj.control.supervisor import BALANCE, ControllerConfig, compile_controller
 from spong_mj.core.errors import InputError
 from spong_mj.core.steps import steps_for
-from spong_mj.engines.rollout import make_plant, rollout_jit, simulate
+from spong_mj.engines.rollout import make_plant, rollout_jit
+from spong_mj.engines.trajectory import simulate
 from spong_mj.model.coords import mujoco_to_paper, paper_to_mujoco
 
 X0 = np.array([-np.pi / 2 + 0.1, 0.0, 0.0, 0.0])

@@ -19,7 +19,8 @@ from spong_mj.core.errors import InputError
 from spong_mj.engines.batch import plant_with_params
 from spong_mj.engines.mjx_model import mjx_terms, physics_only
 from spong_mj.engines.mjx_terms import terms_at
-from spong_mj.engines.rollout import make_plant, simulate
+from spong_mj.engines.rollout import make_plant
+from spong_mj.engines.trajectory import simulate
 from spong_mj.maps.files import map_parts, open_map
 from spong_mj.model.mjcf import load_model
 

@@ -12,7 +12,7 @@ from spong_mj.control.laws import energy_torque
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import BALANCE, ControllerConfig
 from spong_mj.engines.mjx_terms import terms_at
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 from spong_mj.maps.files import map_parts, open_map
 from spong_mj.model import analytic
 from spong_mj.model.coords import paper_to_mujoco

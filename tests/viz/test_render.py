@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from spong_mj.control.supervisor import ControllerConfig
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
 from commands import run_command  # noqa: E402
@@ -180,7 +180,7 @@ from spong_mj.viz import video
 video.use_offscreen_gl()
 from spong_mj.control.supervisor import ControllerConfig
 from spong_mj.model.mjcf import load_model
-from spong_mj.engines.rollout import simulate
+from spong_mj.engines.trajectory import simulate
 
 traj = simulate(load_model(), ControllerConfig.for_law("pfl1"), [-np.pi / 2 + 0.1, 0, 0, 0], 0.5)
 frames = video.render(traj, width={W}, height={H}, fps={FPS})

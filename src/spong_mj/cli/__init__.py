@@ -335,7 +335,7 @@ def announce_run(model, config, x0, duration: float, dt: float, engine: str = "m
     few steps that pay the one-time set-up), which give its cost per rollout and per step."""
     import time
 
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
 
     n = round(duration / dt)
     if engine != "mujoco":

@@ -74,7 +74,7 @@ def controller_runs(args, model, compare: dict | None, still: bool) -> list[Run]
     """Simulate the controller options (and the --compare gains) on MuJoCo C up to the last frame."""
     from spong_mj.cli.simulate import summary
     from spong_mj.control.metrics import SuccessRule
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
 
     config = controller_from_args(args)
     configs = [config] + ([config.replace(**compare)] if compare else [])

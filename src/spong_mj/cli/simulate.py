@@ -32,9 +32,9 @@ from spong_mj.control.metrics import NONFINITE_TORQUE, SuccessRule
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import check_writable
 from spong_mj.core.steps import steps_for
-from spong_mj.engines.rollout import Trajectory, check_scan_steps, simulate
 from spong_mj.engines.simulation import SIMULATE_RESERVED, check_law_for
 from spong_mj.engines.simulation import simulate as simulate_function
+from spong_mj.engines.trajectory import Trajectory, check_scan_steps, simulate
 from spong_mj.maps.files import save_trajectory
 
 

@@ -332,3 +332,10 @@ def disturbed_terms(spec: DisturbanceSpec, values: DisturbanceValues, M, b, x, e
     if spec.friction or external is not None:
         b = b + xp.stack(extra, -1)
     return M, b
+
+
+def check_sampled(obs_noise, delay, feedback: str) -> None:
+    """Observation noise and a measurement delay model a sampled controller: refused with continuous feedback."""
+    if (obs_noise or delay) and feedback != "zoh":
+        raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
+                         options=("obs_noise", "delay", "feedback"))

@@ -18,17 +18,16 @@ import math
 import numbers
 import os
 import re
+import sys
 import traceback
 from typing import Callable, Iterable, Mapping
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from spong_mj.control.laws import BUILTIN_LAWS, PATHS, Law, Nominal, describe_parameters
 from spong_mj.control.supervisor import ControllerConfig
 from spong_mj.core.errors import InputError
-from spong_mj.core.namespace import SUPPORTED, Traced, Vec
+from spong_mj.core.namespace import SUPPORTED, Traced, Vec, import_jax, is_jax_array
 from spong_mj.model import analytic
 from spong_mj.model.params import PAPER_TABLE1
 
@@ -136,6 +135,8 @@ def _on_trace(law: Law, options: dict, trace: Callable) -> None:
 def _on_jax(law: Law, options: dict, shape: tuple) -> None:
     """The torque traced by jax.jit (jax.eval_shape) on a Vec of float32 components of `shape` (one cell
     under vmap, or a block of the fused kernel), the gains and the nominal model traced."""
+    jax = import_jax()  # where a law is traced, not before
+    jnp = jax.numpy
     where = "under jax.jit" + (f" (a block of {shape[0]} states, as the fused kernel runs it)" if shape else "")
     spec = lambda v: jax.ShapeDtypeStruct(np.shape(v), jnp.float32)  # noqa: E731
     gains = law.values_type()(**{g.name: g.default for g in law.numbers()})
@@ -181,8 +182,8 @@ def check_torque(law: Law, out, shape: tuple, where: str, numpy: bool = False) -
                            " (b[..., 1], not b)")
     if isinstance(out, Traced):
         got, kind = (), {None: "f", float: "f", int: "i", bool: "b"}[out.kind]
-    elif isinstance(out, (numbers.Number, np.ndarray, np.generic, jax.Array)):
-        if numpy and isinstance(out, jax.Array):
+    elif isinstance(out, (numbers.Number, np.ndarray, np.generic)) or is_jax_array(out):
+        if numpy and is_jax_array(out):
             raise failure(law, f"returns a JAX array {where} (jax.numpy called directly?): use"
                                " xp = spong_mj.namespace(x, M)")
         got, kind = np.shape(out), np.dtype(getattr(out, "dtype", type(out))).kind
@@ -195,6 +196,12 @@ def check_torque(law: Law, out, shape: tuple, where: str, numpy: bool = False) -
     if kind != "f":
         raise failure(law, f"returns {'booleans' if kind == 'b' else 'integers'} {where}: return floating-point"
                            " torques (xp.where(c, 1.0, 0.0) for a condition)")
+
+
+def _jax_errors(*names: str) -> tuple[type, ...]:
+    """JAX's exception classes of these names; none where JAX is not imported (then nothing was traced by it)."""
+    jax = sys.modules.get("jax")
+    return tuple(getattr(jax.errors, name) for name in names) if jax is not None else ()
 
 
 def failure(law: Law, what: str = "", *, exc: BaseException | None = None, where: str = "") -> LawError:
@@ -210,9 +217,9 @@ def failure(law: Law, what: str = "", *, exc: BaseException | None = None, where
         what = f": {' '.join(str(exc).split())}"
     elif isinstance(exc, SystemExit):
         what = f" calls sys.exit({exc.code!r}) {where}: a law returns the torque (raise an exception to stop a run)"
-    elif isinstance(exc, jax.errors.TracerBoolConversionError) or "truth value" in text:
+    elif isinstance(exc, _jax_errors("TracerBoolConversionError")) or "truth value" in text:
         what = " branches on the state with Python `if` (or and/or/not): use xp.where"
-    elif foreign and isinstance(exc, (TypeError, ValueError, jax.errors.ConcretizationTypeError)):
+    elif foreign and isinstance(exc, (TypeError, ValueError, *_jax_errors("ConcretizationTypeError"))):
         module, name = foreign.groups()
         fix = f"use xp.{name}" if name in SUPPORTED else "write it with the namespace's functions"
         what = f" calls {module}.{name}, not the namespace's, {where}: {fix} (xp = spong_mj.namespace(x, M))"

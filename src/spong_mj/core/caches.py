@@ -22,10 +22,13 @@ def package_version(name: str) -> str:
 
 def default_folder() -> Path | None:
     """`spong_mj-programs` inside JAX's persistent compilation cache folder, None when that cache is off
-    (the commands and `gain_map` turn it on: `use_compile_cache`)."""
-    import jax
+    (the commands and `gain_map` turn it on: `use_compile_cache`).  Where JAX is not imported, nothing has set
+    that cache but JAX_COMPILATION_CACHE_DIR, which JAX reads when it is imported: a MuJoCo C run imports no JAX."""
+    import os
+    import sys
 
-    folder = jax.config.jax_compilation_cache_dir
+    jax = sys.modules.get("jax")
+    folder = jax.config.jax_compilation_cache_dir if jax is not None else os.environ.get("JAX_COMPILATION_CACHE_DIR")
     return Path(folder) / FOLDER if folder else None
 
 
@@ -34,18 +37,25 @@ def use_compile_cache(enabled: bool = True) -> str | None:
     compile_cache=False), so a repeated run loads its compiled programs instead of compiling them: in
     $SPONG_MJ_COMPILE_CACHE or ~/.cache/spong_mj/jax; SPONG_MJ_COMPILE_CACHE=off (or enabled False) leaves
     JAX as it is, and so does a cache folder the user chose (jax_compilation_cache_dir already set).
-    Returns the folder in use, or None.  A process-wide JAX setting: it stays on after the call."""
+    Returns the folder in use, or None.  A process-wide JAX setting: it stays on after the call.  Where JAX
+    is not imported yet (a MuJoCo C run needs none), it is set in JAX's environment variables, which JAX reads
+    when it is imported (and subprocesses inherit)."""
     import os
+    import sys
 
     setting = os.environ.get("SPONG_MJ_COMPILE_CACHE", "")
     if not enabled or setting.lower() in ("off", "0", "no", "none"):
         return None
-    import jax
-
-    if jax.config.jax_compilation_cache_dir and not setting:
-        return jax.config.jax_compilation_cache_dir  # the user's own choice
+    jax = sys.modules.get("jax")
+    chosen = jax.config.jax_compilation_cache_dir if jax is not None else os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if chosen and not setting:
+        return chosen  # the user's own choice
     folder = setting or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
                                      "spong_mj", "jax")
+    if jax is None:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # a small map's programs too
+        return folder
     jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # a small map's programs too
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return folder

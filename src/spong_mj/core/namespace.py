@@ -47,7 +47,7 @@ ARRAYS = ("asarray", "stack", "concatenate", "int32")  # stack / concatenate on 
 SUPPORTED = CONSTANTS + FUNCTIONS + ARRAYS
 
 
-def _jax():
+def import_jax():
     """JAX, with Vec registered as a pytree (once, under a lock: batches are traced on several threads)."""
     import jax
 
@@ -61,10 +61,11 @@ def _jax():
 
 
 def _jnp():
-    return _jax().numpy
+    return import_jax().numpy
 
 
-def _is_jax_array(a) -> bool:
+def is_jax_array(a) -> bool:
+    """a is a JAX array (without importing JAX: where it is not imported, no JAX array exists)."""
     jax = sys.modules.get("jax")  # not imported: no JAX array exists
     return jax is not None and isinstance(a, jax.Array)
 
@@ -80,7 +81,7 @@ class Vec(tuple):
 
     def __new__(cls, components=()):
         if not _vec_registered and "jax" in sys.modules:  # a Vec JAX may meet: a pytree before JAX sees it
-            _jax()
+            import_jax()
         return tuple.__new__(cls, components)
 
     def __getitem__(self, index):
@@ -96,7 +97,7 @@ class Vec(tuple):
             if len(other) != len(self):
                 raise ValueError(f"Vec lengths differ: {len(self)} and {len(other)}")
             return Vec(op(a, b) for a, b in zip(self, other))
-        if (isinstance(other, (tuple, list, np.ndarray)) or _is_jax_array(other)) and np.ndim(other) > 0:
+        if (isinstance(other, (tuple, list, np.ndarray)) or is_jax_array(other)) and np.ndim(other) > 0:
             raise TypeError("combine a Vec with scalars, component-shaped arrays or Vecs only")
         return Vec(op(a, other) for a in self)
 

@@ -41,6 +41,7 @@ from spong_mj.engines.rollout import (
     make_plant,
     rollout,
 )
+from spong_mj.engines.simulation import KERNELS
 from spong_mj.model.mjcf import AcrobotModel
 from spong_mj.model.params import PLANT_AXES, AcrobotParams, lumped_constants
 
@@ -93,13 +94,6 @@ class CellSpec:
 def input_dtype(name: str, dtype):
     """The dtype a cell input travels in: the seed uint32, a delay in steps int32, the rest `dtype`."""
     return jnp.uint32 if name == "seed" else jnp.int32 if name == "delay" else dtype
-
-
-def check_sampled(obs_noise, delay, feedback: str) -> None:
-    """Observation noise and a measurement delay model a sampled controller: refused with continuous feedback."""
-    if (obs_noise or delay) and feedback != "zoh":
-        raise InputError("obs_noise and delay model a sampled controller: use feedback zoh",
-                         options=("obs_noise", "delay", "feedback"))
 
 
 class BatchRunner:
@@ -270,9 +264,6 @@ class BatchRunner:
         out = fn(self.device_inputs(inputs))
         names = Verdict._fields + (Costs._fields if self.costs is not None else ())
         return {k: np.asarray(v)[:size] for k, v in zip(names, out)}
-
-
-KERNELS = ("auto", "xla", "pallas")
 
 
 def choose_kernel(kernel: str, engine: str, cells: CellSpec, disturbance: DisturbanceSpec, platform: str,

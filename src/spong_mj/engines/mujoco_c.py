@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes
 
-import jax
 import mujoco
 import numpy as np
 
@@ -25,7 +24,14 @@ from spong_mj.engines._compile import c_compiler as native_code
 from spong_mj.engines._compile.c_emitter import C_FAULTS, C_PRELUDE, NoCForm, c_function
 from spong_mj.engines._compile.tracer import TRACE, external, leaves, scalar_program, trace
 from spong_mj.engines.mjx_terms import BoundData, accelerations_from_terms, mujoco_accelerations
-from spong_mj.engines.mujoco_c_arrays import as_arrays, as_numbers, canonical_nan, python_callbacks, sampled_arrays
+from spong_mj.engines.mujoco_c_arrays import (
+    as_arrays,
+    as_numbers,
+    canonical_nan,
+    python_callbacks,
+    sampled_arrays,
+    tree_leaves,
+)
 from spong_mj.engines.tableau import STAGE_OFFSET, STAGE_WEIGHT
 from spong_mj.model import analytic
 from spong_mj.model.coords import mujoco_to_paper, paper_to_mujoco
@@ -207,7 +213,7 @@ def simulate_mujoco(
         if callbacks:
             return None, f"a MuJoCo callback is set ({', '.join(callbacks)}); an error it raised could not stop the C loop"
         if any(np.asarray(v).dtype.kind == "f" and np.asarray(v).dtype != np.float64
-               for v in jax.tree_util.tree_leaves((gains, nominal))):
+               for v in tree_leaves((gains, nominal))):
             return None, "the gains or the nominal model are not float64 (the Python programs compute in their type)"
         try:
             return compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,

@@ -3,11 +3,11 @@ arrays, NaN in NumPy's form, and MuJoCo's Python callbacks (which keep the loop 
 
 from __future__ import annotations
 
-import jax
 import mujoco
 import numpy as np
 
 from spong_mj.control.supervisor import Nominal
+from spong_mj.core.namespace import Vec
 
 
 def as_arrays(nominal: Nominal) -> Nominal:
@@ -16,9 +16,31 @@ def as_arrays(nominal: Nominal) -> Nominal:
                             S=np.array([list(row) for row in nominal.S], dtype=object))
 
 
+def _children(tree):
+    """The children of a node of the loop's inputs (a tuple, named tuple, Vec, list or dict) and how to build
+    one of the same kind from them; None for a leaf.  The nodes JAX flattens them by, without importing JAX
+    (None: a node with no children)."""
+    if tree is None:
+        return (), lambda _: None
+    if isinstance(tree, dict):
+        return list(tree.values()), lambda values: dict(zip(tree, values))
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return list(tree), lambda values: type(tree)(*values)
+    if type(tree) in (tuple, list, Vec):
+        return list(tree), type(tree)
+    return None
+
+
+def tree_leaves(tree) -> list:
+    """The leaves of a tree of the loop's inputs, in order."""
+    node = _children(tree)
+    return [tree] if node is None else [leaf for child in node[0] for leaf in tree_leaves(child)]
+
+
 def as_numbers(tree):
-    """Every leaf of a pytree as Python numbers (an array as nested lists)."""
-    return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
+    """Every leaf of a tree of the loop's inputs as Python numbers (an array as nested lists)."""
+    node = _children(tree)
+    return np.asarray(tree).tolist() if node is None else node[1]([as_numbers(child) for child in node[0]])
 
 
 _CALLBACK_GETTERS = tuple(name for name in dir(mujoco) if name.startswith("get_mjcb_"))

@@ -22,11 +22,12 @@ from spong_mj.control.supervisor import (
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, declare, option_spec
 from spong_mj.engines._compile.tracer import trace
+from spong_mj.engines.trajectory import ENGINES
 from spong_mj.model.params import MODEL_OPTION, PLANT_SET_OPTION, SET_OPTION
 
 DEFAULT_X0 = (-math.pi / 2 + 0.1, 0.0, 0.0, 0.0)  # paper coordinates: 0.1 rad from the hanging rest
 DEFAULT_X0_TEXT = "-pi/2+0.1,0,0,0"  # DEFAULT_X0 as the command line writes it
-SIMULATE_ENGINES = ("mujoco", "mjx", "analytic")
+KERNELS = ("auto", "xla", "pallas")  # a batch's kernels (`spong_mj.engines.batch.choose_kernel`)
 
 
 @declare(
@@ -36,7 +37,7 @@ SIMULATE_ENGINES = ("mujoco", "mjx", "analytic")
               default_text=f"{DEFAULT_X0_TEXT}: 0.1 rad from the hanging rest"),
     engine=Option("mujoco: MuJoCo C, float64, its loop compiled to C where a C compiler is found (the summary names the"
                   " path that ran); mjx: MJX lax.scan; analytic: JAX eqs. (1)-(2)", kind="choice",
-                  choices=SIMULATE_ENGINES),
+                  choices=ENGINES),
     model=MODEL_OPTION, set=SET_OPTION, plant_set=PLANT_SET_OPTION,
     capture=CAPTURE_OPTION, release=RELEASE_OPTION, torque_limit=TORQUE_LIMIT_OPTION, feedback=FEEDBACK_OPTION,
     window=option_spec(SuccessRule, "window"), tol=option_spec(SuccessRule, "tol"),
@@ -65,11 +66,11 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     `spong_mj.control.disturbances.Disturbances` (damping, friction, motor inertia, noise, delay, the actuator's
     response, pulses; the default None: none).
     """
-    from spong_mj.engines.rollout import simulate as run_loop
+    from spong_mj.engines.trajectory import simulate as run_loop
     from spong_mj.model.mjcf import AcrobotModel, load_model
 
-    if engine not in SIMULATE_ENGINES:
-        raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(SIMULATE_ENGINES)}")
+    if engine not in ENGINES:
+        raise InputError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
     if isinstance(controller, ControllerConfig):
         if gains:
             raise InputError(f"simulate: give a ControllerConfig or gains, not both ({', '.join(gains)})")
@@ -95,9 +96,11 @@ def simulate(controller: Any = "pfl1", *, duration: float = 20.0, dt: float = 1e
     rule = SuccessRule(window=window, tol=tol, hold_tol=hold_tol)
     if engine != "mujoco" and dtype not in ("float32", "float64"):
         raise InputError(f"dtype {dtype!r}: allowed float32, float64")
-    import jax
+    x64 = contextlib.nullcontext()
+    if engine != "mujoco" and dtype == "float64":  # a MuJoCo C run imports no JAX
+        import jax
 
-    x64 = jax.enable_x64(True) if engine != "mujoco" and dtype == "float64" else contextlib.nullcontext()
+        x64 = jax.enable_x64(True)
     with x64:
         return run_loop(plant, config, x0, duration, dt, engine=engine, rule=rule,
                         controller_model=nominal,

@@ -138,7 +138,7 @@ def simulate_cell(config, cell: dict[str, float], nominal=None):
     map's axes).  The controller keeps the nominal model (`nominal`, loaded if not given) while the
     plant gets set, plant_set and the factors; a delay is the map's (MuJoCo C runs the same disturbance).
     """
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
     from spong_mj.model.mjcf import load_model
 
     if config.obs_noise:

@@ -11,7 +11,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from spong_mj.control.disturbances import Disturbances, check_delay, delay_steps, observation_disturbances
+from spong_mj.control.disturbances import (
+    Disturbances,
+    check_delay,
+    check_sampled,
+    delay_steps,
+    observation_disturbances,
+)
 from spong_mj.control.laws import Law, builtin_numbers, describe_parameters, law_spec, resolve_law
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, Capture, ControllerConfig
@@ -19,8 +25,7 @@ from spong_mj.core.checks import real_number, real_or_same
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import check_declared, declared, option
 from spong_mj.core.steps import steps_for
-from spong_mj.engines.batch import KERNELS, check_sampled
-from spong_mj.engines.simulation import DEFAULT_X0, check_law_for
+from spong_mj.engines.simulation import DEFAULT_X0, KERNELS, check_law_for
 from spong_mj.model.params import PARAM_DOCS, PLANT_AXES
 
 ENGINES = ("mjx", "analytic")

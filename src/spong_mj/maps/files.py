@@ -25,7 +25,7 @@ TRAJECTORY_ARRAYS = ("t", "q1", "q2", "dq1", "dq2", "tau", "mode", "energy")
 
 
 def save_trajectory(path: str | Path, traj) -> Path:
-    """A `rollout.Trajectory` as .npz: arrays t, q1, q2, dq1, dq2, tau, mode, energy and meta."""
+    """A `Trajectory` as .npz: arrays t, q1, q2, dq1, dq2, tau, mode, energy and meta."""
     from spong_mj.model.mjcf import model_name
 
     v = traj.verdict

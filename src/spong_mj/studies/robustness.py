@@ -15,7 +15,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from spong_mj.control.disturbances import delay_steps, observation_disturbances
+from spong_mj.control.disturbances import check_sampled, delay_steps, observation_disturbances
 from spong_mj.control.metrics import SuccessRule
 from spong_mj.control.supervisor import FEEDBACK, TORQUE_LIMIT_OPTION, ControllerConfig
 from spong_mj.core.checks import real_or_same
@@ -23,7 +23,7 @@ from spong_mj.core.deprecation import keyword_only
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.records import Record
-from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values, check_sampled
+from spong_mj.engines.batch import BatchRunner, CellSpec, cell_values
 from spong_mj.engines.simulation import check_law_for
 from spong_mj.model.params import MODEL_OPTION, PLANT_SET_OPTION, SET_OPTION
 from spong_mj.studies._keywords import DTYPE, ENGINE, FORCE

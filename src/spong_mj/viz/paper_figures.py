@@ -19,7 +19,7 @@ import numpy as np
 
 from spong_mj.control.supervisor import ControllerConfig
 from spong_mj.core.options import Option, declare
-from spong_mj.engines.rollout import Trajectory, simulate
+from spong_mj.engines.trajectory import Trajectory, simulate
 from spong_mj.model import analytic
 from spong_mj.model.mjcf import AcrobotModel
 from spong_mj.model.params import MODEL_OPTION, Lumped

@@ -2,7 +2,7 @@
 
     from spong_mj.viz import video
     video.use_offscreen_gl()  # first: MuJoCo sets up its OpenGL platform when it is first imported
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
     ...
     frames = video.render(traj)  # (n, 480, 640, 3) uint8
     video.render([traj, other], out="renders/compare.mp4")  # side by side
@@ -35,7 +35,7 @@ from spong_mj.core.options import Option, declare
 if TYPE_CHECKING:
     import mujoco
 
-    from spong_mj.engines.rollout import Trajectory
+    from spong_mj.engines.trajectory import Trajectory
     from spong_mj.model.mjcf import AcrobotModel
 
 GL_LIBRARIES = {"egl": ("libEGL.so.1",), "osmesa": ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")}
@@ -321,7 +321,7 @@ def render(runs: Trajectory | Run | Sequence[Trajectory | Run], *, out: str | Pa
     """Draw one run, or several side by side (width x height each), at t = start + k / fps for
     `duration` s (None: to the end of the shortest run).
 
-    runs: `rollout.Trajectory` or `Run` objects.  out None: returns the frames, an (n, height,
+    runs: `Trajectory` or `Run` objects.  out None: returns the frames, an (n, height,
     len(runs) * width, 3) uint8 array.  out a path (.mp4, .gif, or .png: the one frame at start)
     or a list of them: writes each (atomically) and returns the path(s).  model: the model drawn
     (default: the shipped one with the first run's parameters).  progress(done, total) is called
@@ -329,7 +329,7 @@ def render(runs: Trajectory | Run | Sequence[Trajectory | Run], *, out: str | Pa
     context can be opened (see `use_offscreen_gl`).
     """
     runs = list(runs) if isinstance(runs, (list, tuple)) else [runs]
-    from spong_mj.engines.rollout import Trajectory
+    from spong_mj.engines.trajectory import Trajectory
 
     for r in runs:
         if not isinstance(r, (Run, Trajectory)):

@@ -29,7 +29,7 @@ def verify_winner(config: TuneConfig, model, gains: Mapping[str, float], tuned: 
     torque, its K, S and energy) on every plant.  out['mujoco']['nominal_plant'] marks which plants are
     the nominal one."""
     from spong_mj.engines.batch import BatchRunner, CellSpec
-    from spong_mj.engines.rollout import simulate
+    from spong_mj.engines.trajectory import simulate
     from spong_mj.model.mjcf import load_model
 
     controller = config.controller_config(gains)
