@@ -73,7 +73,8 @@ class CellRunner:
         """Once: on the run thread, build each map's configuration and run the first cell of the first map that
         runs (its modules imported, MuJoCo C's loop set up, the run cached), so that the first click does not
         wait for them.  The server calls it once a page is shown (Bokeh's DocumentReady), so that it does not
-        compete with building and sending the first page (about 1.8 s on the 2-core CPU)."""
+        compete with building and sending the first page (about 0.6 s on the 2-core CPU: MuJoCo, the law's programs,
+        the C loop's library; no JAX)."""
         if not self._primed:
             self._primed = True
             self._runs.submit(self._prime, True)
