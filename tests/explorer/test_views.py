@@ -241,6 +241,44 @@ def test_the_first_document_holds_the_heatmap_and_the_time_plots_follow_once_sho
     assert "heatmap-2-figure" in {m.name for m in page([MAP, MAP]).doc.models}
 
 
+LAZY_DATASET = """
+import sys
+from spong_mj.explorer.views import as_map, open_maps
+from spong_mj.maps.files import open_map
+
+m = open_maps([sys.argv[1]])[0]
+assert "xarray" not in sys.modules, "xarray was imported"
+opened = open_map(sys.argv[1])
+assert m.ds.identical(opened) and m.ds is m.ds
+assert (m.axes, m.variables) == (as_map(opened).axes, as_map(opened).variables)
+print(",".join(m.variables))
+"""
+
+
+def test_a_map_file_is_read_and_checked_without_xarray_and_its_dataset_is_open_maps():
+    """The command reads and checks its map files before it listens, with NumPy alone; the Dataset (xarray's import,
+    ~0.3 s on the 2-core CPU) is built when the page first needs it, identical to open_map's, with the same
+    variables as a Dataset given directly."""
+    for path in (MAP, ROBUST):
+        proc = run_fresh_python(LAZY_DATASET, path)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert proc.stdout.split()[0].split(",") == list(as_map(open_map(path)).variables)
+
+
+def test_the_first_tab_gets_the_default_page_built_since_the_server_listens():
+    from spong_mj.explorer.server import explore
+
+    explorer = explore(MAP, video=False)
+    try:
+        spare = explorer._spare
+        assert spare is not None and spare.result(60).view == View()  # built while nobody asked
+        for _ in range(2):  # the first tab takes it, the next builds its own
+            assert urllib.request.urlopen(explorer.url, timeout=30).status == 200
+            assert explorer._spare is None
+    finally:
+        explorer.stop()
+
+
 def test_every_keyword_of_explore_has_its_flag_and_every_flag_its_keyword():
     import inspect
 

@@ -18,7 +18,7 @@ from typing import Sequence
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.explorer.cells import CellRunner
-from spong_mj.explorer.views import Map, open_maps, view_from_query
+from spong_mj.explorer.views import Map, View, open_maps, view_from_query
 
 MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
 MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
@@ -46,6 +46,7 @@ class Explorer:
         self.runner = CellRunner(maps, video=video)
         self._builder = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="spong_mj-page")  # tabs' pages
         self._server = None
+        self._spare = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
 
@@ -67,7 +68,9 @@ class Explorer:
             arguments = doc.session_context.request.arguments if doc.session_context else {}
             view = view_from_query(arguments, self.maps, MAX_RUNS)
             doc.title = TITLE
-            built = self._builder.submit(Page, self.maps, self.runner, view)
+            spare, self._spare = self._spare, None  # the first tab's default page, built since the server listens
+            built = spare if spare is not None and view == View() else self._builder.submit(Page, self.maps,
+                                                                                            self.runner, view)
 
             async def attach():  # under the document's lock: the browser's first message waits for it
                 (await asyncio.wrap_future(built)).attach(doc)
@@ -88,6 +91,7 @@ class Explorer:
         http.add_sockets(self._sockets)
         self._server = BaseServer(IOLoop.current(), app, http)
         self._server.start()
+        self._spare = self._builder.submit(Page, self.maps, self.runner, View())  # while no one asks (the maps read)
 
     def serve_forever(self, ready=lambda explorer: None) -> None:
         """Serve on the calling (main) thread until Ctrl-C or SIGTERM, then stop cleanly and raise

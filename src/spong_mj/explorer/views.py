@@ -8,8 +8,10 @@ functions return, and the tests check them without a browser.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
+import threading
 from pathlib import Path
 from typing import Mapping, Sequence
 from urllib.parse import parse_qs, urlencode
@@ -17,7 +19,7 @@ from urllib.parse import parse_qs, urlencode
 import numpy as np
 
 from spong_mj.core.errors import InputError
-from spong_mj.maps.files import map_axes, open_map
+from spong_mj.maps.files import map_axes, map_dataset, open_map, read_map_file
 from spong_mj.viz.labels import GAIN_UNITS, gain_marks
 
 MAX_VIEW_CELLS = 250_000  # cells the server sends for one view of a plane; a larger window is coarsened
@@ -30,13 +32,23 @@ LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
 
 @dataclasses.dataclass(frozen=True)
 class Map:
-    """A map the explorer serves: its name (the file's stem, or 'map N'), its Dataset, its axes in order and
-    the variables it can show (numeric data variables over its leading axes)."""
+    """A map the explorer serves: its name (the file's stem, or 'map N'), its Dataset (`ds`; of a map file, built
+    when first asked for: xarray's import is left out of the command's start), its axes in order and the
+    variables it can show (numeric data variables over its leading axes)."""
 
     name: str
-    ds: object
+    source: object = dataclasses.field(repr=False)  # the Dataset, or a function that builds it
     axes: tuple[str, ...]
     variables: tuple[str, ...]
+
+    @property
+    def ds(self):
+        """The map's Dataset (built once, under a lock: pages are built on a worker thread)."""
+        if "_ds" not in self.__dict__:
+            with _BUILDING:
+                if "_ds" not in self.__dict__:
+                    self.__dict__["_ds"] = self.source() if callable(self.source) else self.source
+        return self.__dict__["_ds"]
 
     @property
     def score_map(self) -> bool:
@@ -56,17 +68,28 @@ class Map:
         return tuple(a for a in self.axes if a not in plane_axes(self, self.axes))
 
 
+_BUILDING = threading.Lock()
+
+
 def as_map(source, index: int = 0) -> Map:
-    """A Map from a path (opened, refused in one line if it is not a map) or a Dataset of gain_map / open_map."""
-    if isinstance(source, (str, os.PathLike)):
-        ds, name = open_map(source), Path(source).stem
-    elif hasattr(source, "attrs") and hasattr(source, "data_vars") and "axes" in source.attrs:
-        ds, name = source, f"map {index + 1}"
+    """A Map from a path (read and checked now, refused in one line if it is not a map) or a Dataset of gain_map /
+    open_map."""
+    if isinstance(source, (str, os.PathLike)) and not str(source).endswith(".zarr"):
+        coords, arrays, meta = read_map_file(source)
+        name, axes = Path(source).stem, tuple(coords)
+        ds = functools.partial(map_dataset, coords, arrays, meta)
+        shapes = {k: (v.dtype.kind, axes[:v.ndim]) for k, v in arrays.items()}  # as map_dataset lays them out
     else:
-        raise InputError(f"explore: expected a map file or a map Dataset (gain_map, open_map), got {source!r:.60}")
-    axes = tuple(map_axes(ds))
-    variables = tuple(k for k in ds.data_vars if ds[k].dtype.kind in "biuf" and ds[k].dims == axes[:ds[k].ndim]
-                      and ds[k].ndim >= 1)
+        if isinstance(source, (str, os.PathLike)):
+            ds, name = open_map(source), Path(source).stem
+        elif hasattr(source, "attrs") and hasattr(source, "data_vars") and "axes" in source.attrs:
+            ds, name = source, f"map {index + 1}"
+        else:
+            raise InputError(f"explore: expected a map file or a map Dataset (gain_map, open_map), got {source!r:.60}")
+        axes = tuple(map_axes(ds))
+        shapes = {k: (ds[k].dtype.kind, ds[k].dims) for k in ds.data_vars}
+    variables = tuple(k for k, (kind, dims) in shapes.items() if kind in "biuf" and len(dims) >= 1
+                      and dims == axes[:len(dims)])
     if not variables:
         raise InputError(f"explore: {name} has no numeric variables over its axes to show")
     return Map(name, ds, axes, variables)

@@ -155,6 +155,12 @@ def open_map(path: str | Path):
         if not Path(path).is_dir():
             raise InputError(f"map not found: {path}")
         return open_zarr_map(Path(path))
+    return map_dataset(*read_map_file(path))
+
+
+def read_map_file(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
+    """A map file's (.npz or .nc) coordinates, arrays and meta, checked as `open_map` checks them (a one-line
+    InputError where it is not a map); xarray is imported for a .nc file only."""
     path = existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr
@@ -182,7 +188,7 @@ def open_map(path: str | Path):
         raise InputError(f"{path} is not a consistent gain map: array {bad[0]!r} has shape {arrays[bad[0]].shape},"
                          f" its axes {shape}")
     check_axes(coords, str(path))
-    return map_dataset(coords, arrays, meta)
+    return coords, arrays, meta
 
 
 def check_axes(coords: dict[str, np.ndarray], what: str) -> None:
