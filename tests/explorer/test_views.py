@@ -266,15 +266,52 @@ def test_a_map_file_is_read_and_checked_without_xarray_and_its_dataset_is_open_m
 
 
 def test_the_first_tab_gets_the_default_page_built_since_the_server_listens():
+    import time
+
     from spong_mj.explorer.server import explore
 
     explorer = explore(MAP, video=False)
     try:
-        spare = explorer._spare
-        assert spare is not None and spare.result(60).view == View()  # built while nobody asked
-        for _ in range(2):  # the first tab takes it, the next builds its own
-            assert urllib.request.urlopen(explorer.url, timeout=30).status == 200
-            assert explorer._spare is None
+        spare = explorer._spare_page.result(60)  # built while nobody asked
+
+        def roots() -> list:  # each tab's root (attached on the server's next tick after its HTML)
+            deadline = time.monotonic() + 60
+            while True:
+                sessions = explorer._server.get_sessions("/")
+                found = [s.document.roots[0] for s in sessions if s.document.roots]
+                if len(found) == len(sessions) or time.monotonic() > deadline:
+                    return found
+                time.sleep(0.05)
+
+        shared = explorer.url + "?var=peak_torque"
+        for url in (shared, explorer.url, explorer.url):  # a link's view: a page of its own; then the default tab
+            assert urllib.request.urlopen(url, timeout=30).status == 200
+        assert explorer._spare_page is None
+        shown = roots()
+        assert len(shown) == 3 and sum(root is spare.root for root in shown) == 1
+    finally:
+        explorer.stop()
+
+
+def test_a_page_that_cannot_be_built_says_so_in_its_tab(monkeypatch, caplog):
+    import time
+
+    from spong_mj.explorer import page as page_module
+    from spong_mj.explorer.server import explore
+
+    def broken(*args):
+        raise RuntimeError("no page today")
+
+    monkeypatch.setattr(page_module, "Page", broken)
+    explorer = explore(MAP, video=False)
+    try:
+        assert urllib.request.urlopen(explorer.url, timeout=30).status == 200
+        deadline = time.monotonic() + 60
+        while not (texts := [r.text for s in explorer._server.get_sessions("/") for r in s.document.roots]):
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert texts == ["the page could not be built: no page today"]
+        assert "the page could not be built" in caplog.text
     finally:
         explorer.stop()
 

@@ -182,7 +182,7 @@ def plant_set_from_args(args) -> dict[str, float]:
 @functools.cache
 def disturbance_flags() -> tuple:
     """(flag, field, argparse type, metavar, help, unit) of each option `Disturbances` declares for the
-    command line (the pulses and the seed have flags of their own); read when a parser asks (it imports JAX)."""
+    command line (the pulses and the seed have flags of their own); read when a parser asks."""
     from spong_mj.cli.options import number_type
     from spong_mj.control.disturbances import Disturbances
     from spong_mj.core.options import declared, flag

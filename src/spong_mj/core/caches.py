@@ -24,12 +24,18 @@ def default_folder() -> Path | None:
     """`spong_mj-programs` inside JAX's persistent compilation cache folder, None when that cache is off
     (the commands and `gain_map` turn it on: `use_compile_cache`).  Where JAX is not imported, nothing has set
     that cache but JAX_COMPILATION_CACHE_DIR, which JAX reads when it is imported: a MuJoCo C run imports no JAX."""
+    folder = _jax_cache_folder()
+    return Path(folder) / FOLDER if folder else None
+
+
+def _jax_cache_folder() -> str | None:
+    """JAX's persistent compilation cache folder: its setting, or where JAX is not imported yet the environment
+    variable it will read (nothing else can have set it)."""
     import os
     import sys
 
     jax = sys.modules.get("jax")
-    folder = jax.config.jax_compilation_cache_dir if jax is not None else os.environ.get("JAX_COMPILATION_CACHE_DIR")
-    return Path(folder) / FOLDER if folder else None
+    return jax.config.jax_compilation_cache_dir if jax is not None else os.environ.get("JAX_COMPILATION_CACHE_DIR")
 
 
 def use_compile_cache(enabled: bool = True) -> str | None:
@@ -46,10 +52,10 @@ def use_compile_cache(enabled: bool = True) -> str | None:
     setting = os.environ.get("SPONG_MJ_COMPILE_CACHE", "")
     if not enabled or setting.lower() in ("off", "0", "no", "none"):
         return None
-    jax = sys.modules.get("jax")
-    chosen = jax.config.jax_compilation_cache_dir if jax is not None else os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    chosen = _jax_cache_folder()
     if chosen and not setting:
         return chosen  # the user's own choice
+    jax = sys.modules.get("jax")
     folder = setting or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
                                      "spong_mj", "jax")
     if jax is None:

@@ -17,9 +17,9 @@ def as_arrays(nominal: Nominal) -> Nominal:
 
 
 def _children(tree):
-    """The children of a node of the loop's inputs (a tuple, named tuple, Vec, list or dict) and how to build
-    one of the same kind from them; None for a leaf.  The nodes JAX flattens them by, without importing JAX
-    (None: a node with no children)."""
+    """(children, a function building a node of the same kind from them) of a node of the loop's inputs: a tuple,
+    named tuple, Vec, list, dict (in its order) or None (no children), as JAX flattens the loop's inputs (named
+    tuples of numbers and arrays) without importing JAX; None where `tree` is a leaf."""
     if tree is None:
         return (), lambda _: None
     if isinstance(tree, dict):

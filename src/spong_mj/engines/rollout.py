@@ -1,5 +1,6 @@
-"""Closed-loop rollouts: a lax loop on MJX or the analytic model (also inside one fused GPU kernel,
-`spong_mj.engines.fused`), and an mj_step loop on MuJoCo C.
+"""The JAX closed-loop rollout: a lax loop on MJX or the analytic model (also inside one fused GPU kernel,
+`spong_mj.engines.fused`); its twin on MuJoCo C is `spong_mj.engines.mujoco_c`, and one run on either engine is
+`spong_mj.engines.trajectory.simulate`.
 
 Both integrate with classic RK4 at a fixed dt and apply the supervised elbow
 torque of `spong_mj.control.supervisor`, computed from the simulator's own mass matrix

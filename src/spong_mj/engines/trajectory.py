@@ -4,6 +4,7 @@ engine (`spong_mj.engines.rollout`, imported only for those: a MuJoCo C run impo
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,7 +15,9 @@ from spong_mj.core.checks import real_number
 from spong_mj.core.errors import InputError
 from spong_mj.core.steps import steps_for
 from spong_mj.model import analytic
-from spong_mj.model.mjcf import AcrobotModel
+
+if TYPE_CHECKING:
+    from spong_mj.model.mjcf import AcrobotModel
 
 ENGINES = ("mujoco", "mjx", "analytic")  # MuJoCo C, then the JAX engines
 SCAN_STEPS_CPU = 1_000_000  # a JAX engine's single run on a CPU: about a minute at most (MJX ~15,000 steps/s)

@@ -128,7 +128,7 @@ class CellRunner:
             if key in self._cache:
                 self._cache.move_to_end(key)
                 return self._cache[key]
-        from spong_mj.maps.analysis import simulate_cell, verdict_text  # JAX and MuJoCo: not before the first run
+        from spong_mj.maps.analysis import simulate_cell, verdict_text  # MuJoCo: not before the first run
 
         if name not in self._configs:
             self._prime()

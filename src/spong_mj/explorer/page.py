@@ -59,7 +59,7 @@ class Page:
     def __init__(self, maps: list[Map], runner: CellRunner, view: View):
         """The page's models, in no document yet (so they may be built on another thread); `attach` shows them."""
         self.doc = None
-        self.maps, self.runner, self.view = maps, runner, view
+        self.maps, self.runner, self.initial_view = maps, runner, view
         self.mode = view.map
         self.variable = view.variable or self.primary.default_variable()
         self.picks = dict(view.picks)
@@ -92,9 +92,9 @@ class Page:
         self.clear_button.on_click(self.clear)
         self.controls = row(self.map_select, self.variable_select, self.clear_button)
         left = column(self.title, self.controls, row(*[h.fig for h in self.heats]), self.message)
-        self.right = right = column(self.runs_div, self.video_div)
+        self.right = column(self.runs_div, self.video_div)
         self.set_mode(self.mode, keep_picks=True)
-        self.root = column(row(left, right), self.state)
+        self.root = column(row(left, self.right), self.state)
 
     def attach(self, doc) -> "Page":
         """Show the page in the tab's document (once drawn: the document indexes its models once) and run the
@@ -103,7 +103,7 @@ class Page:
         doc.add_root(self.root)
         doc.title = TITLE
         doc.on_event(DocumentReady, lambda _event: self.add_time_plots())
-        for idx in self.view.cells[:MAX_RUNS]:
+        for idx in self.initial_view.cells[:MAX_RUNS]:
             self.request(self.primary, dict(zip(self.primary.axes, idx)))
         return self
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import errno
+import html
+import logging
 import signal
 import threading
 from typing import Sequence
@@ -23,6 +25,7 @@ from spong_mj.explorer.views import Map, View, open_maps, view_from_query
 MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
 MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
 PAGE_BUNDLES = ("bokeh", "bokeh-widgets")  # BokehJS and its widgets (the selects, the button): no tables, WebGL, MathJax
+log = logging.getLogger(__name__)
 
 
 class Explorer:
@@ -46,7 +49,7 @@ class Explorer:
         self.runner = CellRunner(maps, video=video)
         self._builder = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="spong_mj-page")  # tabs' pages
         self._server = None
-        self._spare = None
+        self._spare_page = None  # the first default tab's page, being built (a future)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
 
@@ -54,6 +57,7 @@ class Explorer:
         from bokeh.application import Application
         from bokeh.application.handlers.function import FunctionHandler
         from bokeh.events import DocumentReady
+        from bokeh.models import Div
         from bokeh.server.server import BaseServer
         from bokeh.server.tornado import BokehTornado
         from tornado.httpserver import HTTPServer
@@ -68,12 +72,20 @@ class Explorer:
             arguments = doc.session_context.request.arguments if doc.session_context else {}
             view = view_from_query(arguments, self.maps, MAX_RUNS)
             doc.title = TITLE
-            spare, self._spare = self._spare, None  # the first tab's default page, built since the server listens
-            built = spare if spare is not None and view == View() else self._builder.submit(Page, self.maps,
-                                                                                            self.runner, view)
+            if self._spare_page is not None and view == View():  # the default page, built since the server listens
+                built, self._spare_page = self._spare_page, None
+            else:
+                built = self._builder.submit(Page, self.maps, self.runner, view)
 
             async def attach():  # under the document's lock: the browser's first message waits for it
-                (await asyncio.wrap_future(built)).attach(doc)
+                try:
+                    page = await asyncio.wrap_future(built)
+                except Exception as error:  # noqa: BLE001 (a bug: the tab says so in one line, the log has the rest)
+                    log.exception("spong_mj.explore: the page could not be built")
+                    doc.add_root(Div(text=f"the page could not be built: {html.escape(str(error))}",
+                                     styles={"color": "#b00020"}))
+                    return
+                page.attach(doc)
 
             doc.add_next_tick_callback(attach)
             doc.on_event(DocumentReady, lambda _event: self.runner.prime())  # the page shown: warm the first click
@@ -91,7 +103,7 @@ class Explorer:
         http.add_sockets(self._sockets)
         self._server = BaseServer(IOLoop.current(), app, http)
         self._server.start()
-        self._spare = self._builder.submit(Page, self.maps, self.runner, View())  # while no one asks (the maps read)
+        self._spare_page = self._builder.submit(Page, self.maps, self.runner, View())  # a future: built while no one asks
 
     def serve_forever(self, ready=lambda explorer: None) -> None:
         """Serve on the calling (main) thread until Ctrl-C or SIGTERM, then stop cleanly and raise

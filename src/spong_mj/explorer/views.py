@@ -13,13 +13,13 @@ import math
 import os
 import threading
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 from urllib.parse import parse_qs, urlencode
 
 import numpy as np
 
 from spong_mj.core.errors import InputError
-from spong_mj.maps.files import map_axes, map_dataset, open_map, read_map_file
+from spong_mj.maps.files import map_axes, map_dataset, open_map, read_map_file, variable_dims
 from spong_mj.viz.labels import GAIN_UNITS, gain_marks
 
 MAX_VIEW_CELLS = 250_000  # cells the server sends for one view of a plane; a larger window is coarsened
@@ -30,24 +30,25 @@ LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
           "robust_fraction": ("fraction of plants captured", "")}
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Map:
-    """A map the explorer serves: its name (the file's stem, or 'map N'), its Dataset (`ds`; of a map file, built
-    when first asked for: xarray's import is left out of the command's start), its axes in order and the
-    variables it can show (numeric data variables over its leading axes)."""
+    """A map the explorer serves: its name (the file's stem, or 'map N'), its axes in order with their values, the
+    variables it can show (numeric data variables over its leading axes) and its Dataset (`ds`: of a map file,
+    built when first asked for, on the page's worker thread: xarray's import is left out of the command's start)."""
 
     name: str
-    source: object = dataclasses.field(repr=False)  # the Dataset, or a function that builds it
+    dataset: Callable[[], object] = dataclasses.field(repr=False)  # returns the Dataset (built on the first call)
     axes: tuple[str, ...]
+    axis_values: Mapping[str, np.ndarray] = dataclasses.field(repr=False)
     variables: tuple[str, ...]
 
     @property
     def ds(self):
-        """The map's Dataset (built once, under a lock: pages are built on a worker thread)."""
+        """The map's Dataset, built once (under a lock: pages are built on a worker thread)."""
         if "_ds" not in self.__dict__:
-            with _BUILDING:
+            with _DATASET_LOCK:
                 if "_ds" not in self.__dict__:
-                    self.__dict__["_ds"] = self.source() if callable(self.source) else self.source
+                    self.__dict__["_ds"] = self.dataset()
         return self.__dict__["_ds"]
 
     @property
@@ -55,7 +56,8 @@ class Map:
         return self.ds.attrs.get("kind") == "score map"
 
     def coords(self, axis: str) -> np.ndarray:
-        return np.asarray(self.ds[axis].values, float)
+        """An axis's values (float), without building the Dataset (the server reads them for a shared link)."""
+        return self.axis_values[axis]
 
     def default_variable(self) -> str:
         for name in ("robust_fraction", "t_capture", self.ds.attrs.get("score"), "performance"):
@@ -68,7 +70,7 @@ class Map:
         return tuple(a for a in self.axes if a not in plane_axes(self, self.axes))
 
 
-_BUILDING = threading.Lock()
+_DATASET_LOCK = threading.Lock()
 
 
 def as_map(source, index: int = 0) -> Map:
@@ -77,8 +79,9 @@ def as_map(source, index: int = 0) -> Map:
     if isinstance(source, (str, os.PathLike)) and not str(source).endswith(".zarr"):
         coords, arrays, meta = read_map_file(source)
         name, axes = Path(source).stem, tuple(coords)
-        ds = functools.partial(map_dataset, coords, arrays, meta)
-        shapes = {k: (v.dtype.kind, axes[:v.ndim]) for k, v in arrays.items()}  # as map_dataset lays them out
+        build = functools.partial(map_dataset, coords, arrays, meta)
+        layout = {k: (v.dtype.kind, dims) for (k, v), dims in zip(arrays.items(), variable_dims(coords, arrays))}
+        values = {a: coords[a] for a in axes}
     else:
         if isinstance(source, (str, os.PathLike)):
             ds, name = open_map(source), Path(source).stem
@@ -86,13 +89,24 @@ def as_map(source, index: int = 0) -> Map:
             ds, name = source, f"map {index + 1}"
         else:
             raise InputError(f"explore: expected a map file or a map Dataset (gain_map, open_map), got {source!r:.60}")
-        axes = tuple(map_axes(ds))
-        shapes = {k: (ds[k].dtype.kind, ds[k].dims) for k in ds.data_vars}
-    variables = tuple(k for k, (kind, dims) in shapes.items() if kind in "biuf" and len(dims) >= 1
+        axes, build = tuple(map_axes(ds)), functools.partial(_same, ds)
+        layout = {k: (ds[k].dtype.kind, ds[k].dims) for k in ds.data_vars}
+        values = {a: ds[a].values for a in axes}
+    variables = tuple(k for k, (kind, dims) in layout.items() if kind in "biuf" and len(dims) >= 1
                       and dims == axes[:len(dims)])
     if not variables:
         raise InputError(f"explore: {name} has no numeric variables over its axes to show")
-    return Map(name, ds, axes, variables)
+    return Map(name, build, axes, {a: _read_only(values[a]) for a in axes}, variables)
+
+
+def _read_only(values) -> np.ndarray:
+    out = np.array(values, float)  # a copy: the Dataset's own coordinate stays writable
+    out.flags.writeable = False
+    return out
+
+
+def _same(ds):
+    return ds
 
 
 def open_maps(sources: Sequence) -> list[Map]:

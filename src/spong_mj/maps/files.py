@@ -96,9 +96,14 @@ def map_dataset(coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray], me
     (with meta['axes'], the axis order)."""
     import xarray as xr
 
+    return xr.Dataset({k: (dims, np.asarray(v)) for (k, v), dims in zip(arrays.items(), variable_dims(coords, arrays))},
+                      coords={k: np.asarray(v) for k, v in coords.items()}, attrs={**meta, "axes": list(coords)})
+
+
+def variable_dims(coords: dict[str, np.ndarray], arrays: dict[str, np.ndarray]) -> list[tuple[str, ...]]:
+    """The dimensions of each array of a map (in order): its leading axes."""
     dims = tuple(coords)
-    return xr.Dataset({k: (dims[:np.ndim(v)], np.asarray(v)) for k, v in arrays.items()},
-                      coords={k: np.asarray(v) for k, v in coords.items()}, attrs={**meta, "axes": list(dims)})
+    return [dims[:np.ndim(v)] for v in arrays.values()]
 
 
 def map_axes(ds) -> list[str]:
@@ -159,8 +164,9 @@ def open_map(path: str | Path):
 
 
 def read_map_file(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict]:
-    """A map file's (.npz or .nc) coordinates, arrays and meta, checked as `open_map` checks them (a one-line
-    InputError where it is not a map); xarray is imported for a .nc file only."""
+    """A map file's (.npz or .nc) coordinates, arrays and meta, checked (its meta names its axes, the map's arrays
+    are there, each over the leading axes, the axes are valid): a one-line InputError where it is not a map.
+    xarray is imported for a .nc file only."""
     path = existing_file(path)
     if path.suffix == ".nc":
         import xarray as xr
