@@ -30,7 +30,6 @@ from spong_mj.engines.mujoco_c_arrays import (
     canonical_nan,
     python_callbacks,
     sampled_arrays,
-    tree_leaves,
 )
 from spong_mj.engines.tableau import STAGE_OFFSET, STAGE_WEIGHT
 from spong_mj.model import analytic
@@ -213,7 +212,7 @@ def simulate_mujoco(
         if callbacks:
             return None, f"a MuJoCo callback is set ({', '.join(callbacks)}); an error it raised could not stop the C loop"
         if any(np.asarray(v).dtype.kind == "f" and np.asarray(v).dtype != np.float64
-               for v in tree_leaves((gains, nominal))):
+               for v in leaves((gains, nominal))):
             return None, "the gains or the nominal model are not float64 (the Python programs compute in their type)"
         try:
             return compiled_loop(lambda gains, nominal: undisturbed(gains, as_arrays(nominal))[1], x, tally,

@@ -16,31 +16,16 @@ def as_arrays(nominal: Nominal) -> Nominal:
                             S=np.array([list(row) for row in nominal.S], dtype=object))
 
 
-def _children(tree):
-    """(children, a function building a node of the same kind from them) of a node of the loop's inputs: a tuple,
-    named tuple, Vec, list, dict (in its order) or None (no children), as JAX flattens the loop's inputs (named
-    tuples of numbers and arrays) without importing JAX; None where `tree` is a leaf."""
-    if tree is None:
-        return (), lambda _: None
-    if isinstance(tree, dict):
-        return list(tree.values()), lambda values: dict(zip(tree, values))
-    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
-        return list(tree), lambda values: type(tree)(*values)
-    if type(tree) in (tuple, list, Vec):
-        return list(tree), type(tree)
-    return None
-
-
-def tree_leaves(tree) -> list:
-    """The leaves of a tree of the loop's inputs, in order."""
-    node = _children(tree)
-    return [tree] if node is None else [leaf for child in node[0] for leaf in tree_leaves(child)]
-
-
 def as_numbers(tree):
-    """Every leaf of a tree of the loop's inputs as Python numbers (an array as nested lists)."""
-    node = _children(tree)
-    return np.asarray(tree).tolist() if node is None else node[1]([as_numbers(child) for child in node[0]])
+    """Every leaf of the loop's inputs (named tuples, tuples, lists and Vecs of numbers and arrays; None kept) as
+    Python numbers (an array as nested lists), as jax.tree_util.tree_map would give them, without importing JAX."""
+    if tree is None:
+        return None
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)(*map(as_numbers, tree))
+    if type(tree) in (tuple, list, Vec):
+        return type(tree)(map(as_numbers, tree))
+    return np.asarray(tree).tolist()
 
 
 _CALLBACK_GETTERS = tuple(name for name in dir(mujoco) if name.startswith("get_mjcb_"))
