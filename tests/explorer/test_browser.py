@@ -17,6 +17,7 @@ from browser import choose, chromium, click_cell, image, wait_for
 from spong_mj.explorer.views import as_map, plane
 from spong_mj.maps.analysis import simulate_cell
 from spong_mj.maps.config import config_from_meta
+from spong_mj.maps.files import open_map
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).parents[2]
@@ -59,12 +60,13 @@ def test_the_page_shows_the_maps_cells_and_a_click_runs_a_captured_cell(served, 
     same_cells(image(browser), plane(m, "t_capture", {})[2])
     # the documented gains' cell (kp 40, kd 8): captured in the map
     ikp, ikd = int(np.flatnonzero(m.coords("kp") == 40.0)[0]), int(np.flatnonzero(m.coords("kd") == 8.0)[0])
-    assert bool(m.ds["captured"].values[ikp, ikd])
+    ds = open_map(MAP)
+    assert bool(ds["captured"].values[ikp, ikd])
     click_cell(browser, 8.0, 40.0)
     text = wait_for(browser, "const t = window._model('runs').text; return t.includes('MuJoCo C (float64)') ? t : null;", 120)
     mapped = float(re.search(r"map \(mjx engine, float32\): captured at t = ([\d.]+) s", text).group(1))
-    assert mapped == pytest.approx(float(m.ds["t_capture"].values[ikp, ikd]), abs=5e-4)  # printed to 1 ms
-    run = simulate_cell(config_from_meta(m.ds.attrs), {"kp": 40.0, "kd": 8.0})
+    assert mapped == pytest.approx(float(ds["t_capture"].values[ikp, ikd]), abs=5e-4)  # printed to 1 ms
+    run = simulate_cell(config_from_meta(ds.attrs), {"kp": 40.0, "kd": 8.0})
     shown = float(re.search(r"MuJoCo C \(float64\): captured at t = ([\d.]+) s", text).group(1))
     assert shown == pytest.approx(float(run.verdict.t_capture), abs=5e-4)
     # the time plots hold that run's samples

@@ -42,10 +42,11 @@ def test_the_page_holds_the_plane_of_the_chosen_variable_under_the_slice():
     p = page([ROBUST])
     m = p.maps[0]
     assert p.variable == "robust_fraction" and [c.name for c in p.controls.children[2:4]] == ["slice-m2", "slice-I2"]
-    np.testing.assert_array_equal(shown(p.heats[0]), m.ds["robust_fraction"].values.astype(np.float32))
+    ds = open_map(ROBUST)
+    np.testing.assert_array_equal(shown(p.heats[0]), ds["robust_fraction"].values.astype(np.float32))
     p.set_pick("m2", 2)
     p.set_variable("peak_torque")
-    np.testing.assert_array_equal(shown(p.heats[0]), m.ds["peak_torque"].values[:, :, 2, 0])
+    np.testing.assert_array_equal(shown(p.heats[0]), ds["peak_torque"].values[:, :, 2, 0])
     # hover: every variable of the cell, the axes' values
     data = p.heats[0].source.data
     from spong_mj.explorer.views import label
@@ -192,7 +193,7 @@ def test_the_static_files_cells_are_the_marked_gains_then_each_verdict_in_turn()
     picked = chosen_cells(m, ("kp", "kd"), 6)
     kp, kd = m.coords("kp"), m.coords("kd")
     assert [(kp[c["kp"]], kd[c["kd"]]) for c in picked[:3]] == [(16.0, 8.0), (20.0, 8.0), (40.0, 8.0)]
-    captured = m.ds["captured"].values
+    captured = open_map(MAP)["captured"].values
     assert [bool(captured[c["kp"], c["kd"]]) for c in picked[3:5]] == [True, False]
     assert len({(c["kp"], c["kd"]) for c in picked}) == len(picked) == 6
 
@@ -241,54 +242,67 @@ def test_the_first_document_holds_the_heatmap_and_the_time_plots_follow_once_sho
     assert "heatmap-2-figure" in {m.name for m in page([MAP, MAP]).doc.models}
 
 
-LAZY_DATASET = """
+PAGE_WITHOUT_XARRAY = """
+import json
 import sys
-from spong_mj.explorer.views import as_map, open_maps
-from spong_mj.maps.files import open_map
+import numpy as np
+from bokeh.document import Document
+from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.page import Page
+from spong_mj.explorer.views import View, cell_record, open_maps
 
-m = open_maps([sys.argv[1]])[0]
-assert "xarray" not in sys.modules, "xarray was imported"
-opened = open_map(sys.argv[1])
-assert m.ds.identical(opened) and m.ds is m.ds
-assert (m.axes, m.variables) == (as_map(opened).axes, as_map(opened).variables)
-print(",".join(m.variables))
+maps = open_maps(sys.argv[1:])
+page = Page(maps, CellRunner(maps, video=False), View()).attach(Document())
+assert "xarray" not in sys.modules and "pandas" not in sys.modules, "xarray or pandas was imported"
+print(json.dumps(np.asarray(page.heats[0].source.data["image"][0], float).tolist()))
+print(json.dumps(cell_record(maps[0], {a: 1 for a in maps[0].axes})))
 """
 
 
-def test_a_map_file_is_read_and_checked_without_xarray_and_its_dataset_is_open_maps():
-    """The command reads and checks its map files before it listens, with NumPy alone; the Dataset (xarray's import,
-    ~0.3 s on the 2-core CPU) is built when the page first needs it, identical to open_map's, with the same
-    variables as a Dataset given directly."""
+def test_a_map_files_page_is_built_without_xarray_and_holds_what_open_map_reads():
+    """The command reads and checks its map files before it listens, and builds their page, with NumPy alone
+    (xarray and pandas' import, ~0.4 s on the 2-core CPU, are left to the first click): the heatmap holds
+    open_map's values, a cell's record is the Dataset's, and a Map of the Dataset has the same axes and variables."""
+    import json
+
+    from spong_mj.explorer.views import cell_record
+
     for path in (MAP, ROBUST):
-        proc = run_fresh_python(LAZY_DATASET, path)
+        proc = run_fresh_python(PAGE_WITHOUT_XARRAY, path)
         assert proc.returncode == 0, proc.stderr[-2000:]
-        assert proc.stdout.split()[0].split(",") == list(as_map(open_map(path)).variables)
+        image, record = (json.loads(line) for line in proc.stdout.splitlines())
+        image = np.array(image, float)
+        ds, opened = open_map(path), as_map(open_map(path))
+        variable = opened.default_variable()
+        expect = ds[variable].values
+        expect = expect.reshape(expect.shape[:2] + (-1,))[..., 0]  # the first slice of the axes beyond two
+        if variable == "t_capture":
+            expect = np.where(ds["captured"].values, expect, np.nan)
+        np.testing.assert_array_equal(image, expect.astype(np.float32))
+        np.testing.assert_equal(record, cell_record(opened, {a: 1 for a in opened.axes}))  # NaN where NaN
+        np.testing.assert_equal(record, {v: float(ds[v].values[(1,) * ds[v].ndim]) for v in opened.variables})
+        m = as_map(path)
+        assert (m.axes, m.variables, dict(m.dims)) == (opened.axes, opened.variables, dict(opened.dims))
 
 
-def test_the_first_tab_gets_the_default_page_built_since_the_server_listens():
+def test_each_tab_gets_a_page_of_its_own_with_its_links_view():
     import time
 
     from spong_mj.explorer.server import explore
 
     explorer = explore(MAP, video=False)
     try:
-        spare = explorer._spare_page.result(60)  # built while nobody asked
-
-        def roots() -> list:  # each tab's root (attached on the server's next tick after its HTML)
-            deadline = time.monotonic() + 60
-            while True:
-                sessions = explorer._server.get_sessions("/")
-                found = [s.document.roots[0] for s in sessions if s.document.roots]
-                if len(found) == len(sessions) or time.monotonic() > deadline:
-                    return found
-                time.sleep(0.05)
-
-        shared = explorer.url + "?var=peak_torque"
-        for url in (shared, explorer.url, explorer.url):  # a link's view: a page of its own; then the default tab
+        for url in (explorer.url + "?var=peak_torque", explorer.url, explorer.url):
             assert urllib.request.urlopen(url, timeout=30).status == 200
-        assert explorer._spare_page is None
-        shown = roots()
-        assert len(shown) == 3 and sum(root is spare.root for root in shown) == 1
+        deadline = time.monotonic() + 60  # each tab's page is attached on the server's loop once built
+        while True:
+            docs = [s.document for s in explorer._server.get_sessions("/")]
+            if all(d.roots for d in docs) or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        assert len(docs) == 3 and len({id(d.roots[0]) for d in docs}) == 3
+        shown = sorted(d.get_model_by_name("variable-select").value for d in docs)
+        assert shown == ["peak_torque", "t_capture", "t_capture"]
     finally:
         explorer.stop()
 
@@ -353,6 +367,7 @@ def test_a_server_that_cannot_start_raises_on_the_callers_thread(monkeypatch):
 
 
 NO_JAX_PAGE = """
+import json
 import sys
 import numpy as np
 from bokeh.document import Document

@@ -47,7 +47,7 @@ def refusal(m: Map) -> str | None:
     if m.score_map:
         return ("a score map's cells are the leaderboard's runs: `python -m spong_mj.score` with the cell's gains"
                 " scores one")
-    config = m.ds.attrs.get("config", {})
+    config = m.attrs.get("config", {})
     if config.get("obs_noise"):
         return "this map's observation noise is drawn by jax.random, which MuJoCo C does not draw"
     return None
@@ -84,7 +84,7 @@ class CellRunner:
 
         for name, m in self.maps.items():
             if refusal(m) is None and name not in self._configs:
-                self._configs[name] = config_from_meta(m.ds.attrs)
+                self._configs[name] = config_from_meta(m.attrs)
         if warm and self._configs:
             name = next(iter(self._configs))
             self.run(name, {a: 0 for a in self.maps[name].axes})
@@ -139,7 +139,7 @@ class CellRunner:
                    "mode": traj.mode.astype(float)}
         samples = {k: np.asarray(v, float)[::stride] for k, v in samples.items()}
         values = cell_record(m, index)
-        meta = m.ds.attrs
+        meta = m.attrs
         mapped = verdict_text(values.get("captured", 0), values.get("t_capture", np.nan), values.get("status", 0),
                               values.get("final_error", np.nan))
         v = traj.verdict

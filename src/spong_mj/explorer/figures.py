@@ -19,7 +19,7 @@ from bokeh.models import (
 from bokeh.palettes import Category10_10, RdBu11, Viridis256
 from bokeh.plotting import figure
 
-from spong_mj.explorer.views import Map, Window, axis_label, grid, label, marks, uniform
+from spong_mj.explorer.views import Map, PlaneView, axis_label, grid, label, marks, uniform
 from spong_mj.viz.labels import NOT_CAPTURED
 
 RUN_COLORS = Category10_10
@@ -60,38 +60,35 @@ class Heatmap:
         self.fig.add_tools(self.hover)
         self.fig.xaxis.axis_label_text_font_style = self.fig.yaxis.axis_label_text_font_style = "normal"
 
-    def show(self, m: Map, y: str, x: str, values: np.ndarray, win: Window, *, variable: str,
-             columns: Mapping[str, np.ndarray], diverged: np.ndarray | None, title: str, diff: bool = False,
+    def show(self, m: Map, view: PlaneView, *, variable: str, title: str, diff: bool = False,
              reset_range: bool = True) -> None:
-        """Draw `values` (the whole plane, (ny, nx)) in window `win`; columns: the planes the hover shows, by the
-        text it shows them with."""
+        """Draw a plane's window (`view`: its cells, their hover columns, the diverged ones, the colour scale)."""
+        y, x, win, part = view.y, view.x, view.win, view.values
         ys, xs = m.coords(y), m.coords(x)
         (cy, wy), (cx, wx) = grid(ys), grid(xs)
-        part = win.take(values)
         x0, y0 = cx + (win.x0 - 0.5) * wx, cy + (win.y0 - 0.5) * wy
         dw, dh = part.shape[1] * win.step * wx, part.shape[0] * win.step * wy
         data = {"image": [part.astype(np.float32)], "x": [x0], "y": [y0], "dw": [dw], "dh": [dh]}
         yy, xx = np.meshgrid(ys[win.y0:win.y1:win.step], xs[win.x0:win.x1:win.step], indexing="ij")
         data["axis_y"], data["axis_x"] = [yy.astype(np.float32)], [xx.astype(np.float32)]
-        for i, v in enumerate(columns.values()):
-            data[f"v_{i}"] = [win.take(v).astype(np.float32)]
+        for i, v in enumerate(view.columns.values()):
+            data[f"v_{i}"] = [v.astype(np.float32)]
         self.source.data = data
-        if diverged is not None and diverged.any():
+        if view.diverged is not None and view.diverged.any():
             self.diverged_source.data = {**{k: data[k] for k in ("x", "y", "dw", "dh")},
-                                         "image": [win.take(diverged).astype(np.float32)]}
+                                         "image": [view.diverged.astype(np.float32)]}
         else:
             self.diverged_source.data = {"image": [], "x": [], "y": [], "dw": [], "dh": []}
-        finite = values[np.isfinite(values)]
+        lo, hi = view.limits or (0.0, 1.0)
         if diff:
-            top = float(np.abs(finite).max()) if finite.size and np.abs(finite).max() > 0 else 1.0
+            top = max(abs(lo), abs(hi)) if view.limits and max(abs(lo), abs(hi)) > 0 else 1.0
             self.mapper.update(palette=list(reversed(RdBu11)), low=-top, high=top)
         else:
-            lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
             palette = list(reversed(Viridis256)) if variable == "t_capture" else Viridis256
             self.mapper.update(palette=palette, low=lo, high=hi if hi > lo else lo + 1)
         self.colorbar.title = ("difference of " if diff else "") + label(variable)
         self.hover.tooltips = [(axis_label(y), "@axis_y{0.[0000]}"), (axis_label(x), "@axis_x{0.[0000]}")] + [
-            (text, f"@v_{i}{{0.[000]}}") for i, text in enumerate(columns)]
+            (text, f"@v_{i}{{0.[000]}}") for i, text in enumerate(view.columns)]
         self.fig.title.text = title
         self.fig.xaxis.axis_label, self.fig.yaxis.axis_label = axis_label(x), axis_label(y)
         if reset_range:

@@ -22,25 +22,27 @@ from spong_mj.core.text import ordinal
 from spong_mj.explorer.cells import CellRun, CellRunner, refusal
 from spong_mj.explorer.figures import RUN_COLORS, TRACES, Heatmap, trace_figures
 from spong_mj.explorer.views import (
+    MAX_RUNS,
     MAX_VIEW_CELLS,
+    TITLE,
     Map,
+    PlaneView,
     View,
     difference,
     disagreeing,
-    diverged,
     grid,
     label,
+    limits,
     nearest,
     plane,
     plane_axes,
+    plane_view,
     same_axes,
     window,
 )
 
-MAX_RUNS = 4  # runs overlaid in the time plots
 MAX_MARKED = 5000  # disagreeing cells marked one by one (more: counted in the title)
 CLICK_HINT = "<i>click a cell: it runs on MuJoCo C here</i>"
-TITLE = "spong_mj explorer"  # the tab's
 
 
 def heading(m: Map) -> str:
@@ -48,9 +50,9 @@ def heading(m: Map) -> str:
     from spong_mj.viz.labels import map_title
 
     try:
-        return f"{m.name}: " + map_title(m.ds).replace("\n", "; ")
+        return f"{m.name}: " + map_title(m.attrs, m.read("captured", ())).replace("\n", "; ")
     except KeyError:
-        return f"{m.name}: {m.ds.attrs.get('description', m.ds.attrs.get('kind', 'map'))}"
+        return f"{m.name}: {m.attrs.get('description', m.attrs.get('kind', 'map'))}"
 
 
 class Page:
@@ -179,13 +181,13 @@ class Page:
                 return
             win = window(values.shape, *(ranges or (None, None)))
             off = disagreeing(a, b, self.picks)
-            columns = {f"{b.name} − {a.name}": values, a.name: plane(a, self.variable, self.picks)[2],
-                       b.name: plane(b, self.variable, self.picks)[2]}
+            columns = {f"{b.name} − {a.name}": win.take(values), a.name: plane(a, self.variable, self.picks, win)[2],
+                       b.name: plane(b, self.variable, self.picks, win)[2]}
             title = (f"{b.name} − {a.name}, {label(self.variable)}: {int(off.sum())} of {off.size} cells disagree on"
                      " capture (x)")
-            self.heats[0].show(a, y, x, values, win, variable=self.variable, columns=columns, diverged=None,
-                               title=title, diff=True, reset_range=reset_range)
-            iy, ix = np.nonzero(win.take(off) if win.step > 1 else off[win.y0:win.y1, win.x0:win.x1])
+            view = PlaneView(y, x, win, win.take(values), limits(values), columns, None)
+            self.heats[0].show(a, view, variable=self.variable, title=title, diff=True, reset_range=reset_range)
+            iy, ix = np.nonzero(win.take(off))
             pts = [self.heats[0].page_point(a, y, x, win.y0 + i * win.step, win.x0 + j * win.step)
                    for i, j in zip(iy[:MAX_MARKED], ix[:MAX_MARKED])]
             self.heats[0].mark_disagreeing(pts)
@@ -193,16 +195,10 @@ class Page:
             for k, m in enumerate(self.shown()):
                 if only is not None and k != only:
                     continue
-                y, x, values = plane(m, self.variable, self.picks)
-                win = window(values.shape, *(ranges or (None, None)))
-                columns = {}
-                for v in m.variables:
-                    other = plane(m, v, self.picks)
-                    if other[2].shape == values.shape:
-                        columns[label(v)] = other[2]
-                coarse = f"; every {ordinal(win.step)} cell shown: zoom in for all" if win.step > 1 else ""
-                self.heats[k].show(m, y, x, values, win, variable=self.variable, columns=columns,
-                                   diverged=diverged(m, self.picks), title=f"{m.name}: {label(self.variable)}{coarse}",
+                view = plane_view(m, self.variable, self.picks, *(ranges or (None, None)))
+                step = view.win.step
+                coarse = f"; every {ordinal(step)} cell shown: zoom in for all" if step > 1 else ""
+                self.heats[k].show(m, view, variable=self.variable, title=f"{m.name}: {label(self.variable)}{coarse}",
                                    reset_range=reset_range)
                 self.heats[k].mark_disagreeing([])
         self.mark_runs()
@@ -211,7 +207,7 @@ class Page:
     def on_range(self, k: int, event) -> None:
         """A zoom or pan ended: send the finer cells of a big map's window."""
         m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
-        y, x = plane_axes(m, m.ds[self.variable].dims)
+        y, x = plane_axes(m, m.dims[self.variable])
         n = len(m.coords(y)) * len(m.coords(x))
         if n <= MAX_VIEW_CELLS or None in (event.x0, event.x1, event.y0, event.y1):
             return
@@ -224,7 +220,7 @@ class Page:
 
     def on_tap(self, k: int, event) -> None:
         m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
-        y, x = plane_axes(m, m.ds[self.variable].dims)
+        y, x = plane_axes(m, m.dims[self.variable])
         iy, ix = nearest(m.coords(y), event.y), nearest(m.coords(x), event.x)
         if iy is None or ix is None:
             return
@@ -318,7 +314,7 @@ class Page:
     def mark_runs(self) -> None:
         for k, heat in enumerate(self.heats):
             m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
-            y, x = plane_axes(m, m.ds[self.variable].dims)
+            y, x = plane_axes(m, m.dims[self.variable])
             pts = []
             for j, r in self.runs:
                 idx = dict(zip(self.maps_by_name(r.map).axes, r.index))

@@ -20,7 +20,7 @@ from typing import Sequence
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.explorer.cells import CellRunner
-from spong_mj.explorer.views import Map, View, open_maps, view_from_query
+from spong_mj.explorer.views import MAX_RUNS, TITLE, Map, open_maps, view_from_query
 
 MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
 MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
@@ -49,7 +49,6 @@ class Explorer:
         self.runner = CellRunner(maps, video=video)
         self._builder = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="spong_mj-page")  # tabs' pages
         self._server = None
-        self._spare_page = None  # the first default tab's page, being built (a future)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
 
@@ -63,19 +62,15 @@ class Explorer:
         from tornado.httpserver import HTTPServer
         from tornado.ioloop import IOLoop
 
-        from spong_mj.explorer.page import MAX_RUNS, TITLE, Page
-
         def make_document(doc) -> None:
             """The tab's document: its page's models built on a worker thread while the page's HTML goes out and
-            the browser loads Bokeh's scripts (served by this loop), attached once built, before the browser asks
-            for them (its first message waits for the attach)."""
+            the browser loads and runs Bokeh's scripts (served by this loop; ~0.3 s on the 2-core CPU, the page
+            ~0.1 s), attached once built, before the browser asks for them (its first message waits for the
+            attach)."""
             arguments = doc.session_context.request.arguments if doc.session_context else {}
             view = view_from_query(arguments, self.maps, MAX_RUNS)
             doc.title = TITLE
-            if self._spare_page is not None and view == View():  # the default page, built since the server listens
-                built, self._spare_page = self._spare_page, None
-            else:
-                built = self._builder.submit(Page, self.maps, self.runner, view)
+            built = self._builder.submit(build_page, self.maps, self.runner, view)
 
             async def attach():  # under the document's lock: the browser's first message waits for it
                 try:
@@ -103,7 +98,6 @@ class Explorer:
         http.add_sockets(self._sockets)
         self._server = BaseServer(IOLoop.current(), app, http)
         self._server.start()
-        self._spare_page = self._builder.submit(Page, self.maps, self.runner, View())  # a future: built while no one asks
 
     def serve_forever(self, ready=lambda explorer: None) -> None:
         """Serve on the calling (main) thread until Ctrl-C or SIGTERM, then stop cleanly and raise
@@ -177,6 +171,14 @@ class Explorer:
 
     def __repr__(self) -> str:
         return f"Explorer({', '.join(m.name for m in self.maps)} at {self.url})"
+
+
+def build_page(maps: list[Map], runner: CellRunner, view):
+    """A tab's Page, on the worker thread (the page module's import, Bokeh's plotting, is left out of the command's
+    start)."""
+    from spong_mj.explorer.page import Page
+
+    return Page(maps, runner, view)
 
 
 @declare(

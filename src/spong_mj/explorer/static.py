@@ -13,7 +13,7 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.text import ordinal
-from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, window
+from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, plane_view
 
 MAX_STATIC_CELLS = 1_000_000  # cells a static file holds (a bigger plane is coarsened: the file stays small)
 
@@ -74,14 +74,11 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
     if variable not in m.variables:
         raise InputError(f"variable {variable!r}: allowed {', '.join(m.variables)}", options=("variable",),
                          context="explore_static")
-    y, x, values_ = plane(m, variable, {})
+    view = plane_view(m, variable, {}, max_cells=MAX_STATIC_CELLS)
+    y, x = view.y, view.x
     heat = Heatmap("heatmap")
-    planes = {v: plane(m, v, {})[2] for v in m.variables}
-    columns = {label(v): p for v, p in planes.items() if p.shape == values_.shape}
-    win = window(values_.shape, max_cells=MAX_STATIC_CELLS)
-    coarse = f"; every {ordinal(win.step)} cell" if win.step > 1 else ""
-    heat.show(m, y, x, values_, win, variable=variable, columns=columns, diverged=diverged(m, {}),
-              title=f"{m.name}: {label(variable)}{coarse}")
+    coarse = f"; every {ordinal(view.win.step)} cell" if view.win.step > 1 else ""
+    heat.show(m, view, variable=variable, title=f"{m.name}: {label(variable)}{coarse}")
     figs = trace_figures()
     rows = []
     why = refusal(m)

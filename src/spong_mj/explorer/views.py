@@ -11,7 +11,6 @@ import dataclasses
 import functools
 import math
 import os
-import threading
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 from urllib.parse import parse_qs, urlencode
@@ -19,10 +18,12 @@ from urllib.parse import parse_qs, urlencode
 import numpy as np
 
 from spong_mj.core.errors import InputError
-from spong_mj.maps.files import map_axes, map_dataset, open_map, read_map_file, variable_dims
+from spong_mj.maps.files import map_axes, open_map, read_map_file, variable_dims
 from spong_mj.viz.labels import GAIN_UNITS, gain_marks
 
 MAX_VIEW_CELLS = 250_000  # cells the server sends for one view of a plane; a larger window is coarsened
+MAX_RUNS = 4  # runs overlaid in the page's time plots (the cells a link reopens)
+TITLE = "spong_mj explorer"  # the page's tab
 # the gain map's variables as the page names them, with their units
 LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
           "final_error": ("final angle error", "rad"), "peak_torque": ("peak |τ|", "N m"),
@@ -32,35 +33,33 @@ LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Map:
-    """A map the explorer serves: its name (the file's stem, or 'map N'), its axes in order with their values, the
-    variables it can show (numeric data variables over its leading axes) and its Dataset (`ds`: of a map file,
-    built when first asked for, on the page's worker thread: xarray's import is left out of the command's start)."""
+    """A map the explorer serves, in NumPy: its name (the file's stem, or 'map N'), its axes in order with their
+    values, its metadata (`attrs`, with 'axes'), the axes of each variable it can show (numeric data variables
+    over its leading axes, in the map's order) and `read(variable, index)`: that variable's values at a positional
+    index (a file's arrays, read when the map is opened; a Dataset's when indexed, a zarr map's lazily).  No xarray:
+    a map file's page is built without importing it."""
 
     name: str
-    dataset: Callable[[], object] = dataclasses.field(repr=False)  # returns the Dataset (built on the first call)
     axes: tuple[str, ...]
     axis_values: Mapping[str, np.ndarray] = dataclasses.field(repr=False)
-    variables: tuple[str, ...]
+    attrs: Mapping = dataclasses.field(repr=False)
+    dims: Mapping[str, tuple[str, ...]] = dataclasses.field(repr=False)
+    read: Callable[[str, tuple], np.ndarray] = dataclasses.field(repr=False)
 
     @property
-    def ds(self):
-        """The map's Dataset, built once (under a lock: pages are built on a worker thread)."""
-        if "_ds" not in self.__dict__:
-            with _DATASET_LOCK:
-                if "_ds" not in self.__dict__:
-                    self.__dict__["_ds"] = self.dataset()
-        return self.__dict__["_ds"]
+    def variables(self) -> tuple[str, ...]:
+        return tuple(self.dims)
 
     @property
     def score_map(self) -> bool:
-        return self.ds.attrs.get("kind") == "score map"
+        return self.attrs.get("kind") == "score map"
 
     def coords(self, axis: str) -> np.ndarray:
-        """An axis's values (float), without building the Dataset (the server reads them for a shared link)."""
+        """An axis's values (float, read-only)."""
         return self.axis_values[axis]
 
     def default_variable(self) -> str:
-        for name in ("robust_fraction", "t_capture", self.ds.attrs.get("score"), "performance"):
+        for name in ("robust_fraction", "t_capture", self.attrs.get("score"), "performance"):
             if name in self.variables:
                 return name
         return self.variables[0]
@@ -70,18 +69,15 @@ class Map:
         return tuple(a for a in self.axes if a not in plane_axes(self, self.axes))
 
 
-_DATASET_LOCK = threading.Lock()
-
-
 def as_map(source, index: int = 0) -> Map:
     """A Map from a path (read and checked now, refused in one line if it is not a map) or a Dataset of gain_map /
     open_map."""
     if isinstance(source, (str, os.PathLike)) and not str(source).endswith(".zarr"):
         coords, arrays, meta = read_map_file(source)
         name, axes = Path(source).stem, tuple(coords)
-        build = functools.partial(map_dataset, coords, arrays, meta)
+        read = functools.partial(_read_array, arrays)
         layout = {k: (v.dtype.kind, dims) for (k, v), dims in zip(arrays.items(), variable_dims(coords, arrays))}
-        values = {a: coords[a] for a in axes}
+        values, meta = coords, {**meta, "axes": list(axes)}
     else:
         if isinstance(source, (str, os.PathLike)):
             ds, name = open_map(source), Path(source).stem
@@ -89,14 +85,14 @@ def as_map(source, index: int = 0) -> Map:
             ds, name = source, f"map {index + 1}"
         else:
             raise InputError(f"explore: expected a map file or a map Dataset (gain_map, open_map), got {source!r:.60}")
-        axes, build = tuple(map_axes(ds)), functools.partial(_same, ds)
+        axes, read, meta = tuple(map_axes(ds)), functools.partial(_read_dataset, ds), dict(ds.attrs)
         layout = {k: (ds[k].dtype.kind, ds[k].dims) for k in ds.data_vars}
         values = {a: ds[a].values for a in axes}
-    variables = tuple(k for k, (kind, dims) in layout.items() if kind in "biuf" and len(dims) >= 1
-                      and dims == axes[:len(dims)])
-    if not variables:
+    dims = {k: tuple(d) for k, (kind, d) in layout.items() if kind in "biuf" and len(d) >= 1
+            and tuple(d) == axes[:len(d)]}
+    if not dims:
         raise InputError(f"explore: {name} has no numeric variables over its axes to show")
-    return Map(name, build, axes, {a: _read_only(values[a]) for a in axes}, variables)
+    return Map(name, axes, {a: _read_only(values[a]) for a in axes}, meta, dims, read)
 
 
 def _read_only(values) -> np.ndarray:
@@ -105,8 +101,12 @@ def _read_only(values) -> np.ndarray:
     return out
 
 
-def _same(ds):
-    return ds
+def _read_array(arrays: Mapping[str, np.ndarray], variable: str, index: tuple) -> np.ndarray:
+    return np.asarray(arrays[variable][index])
+
+
+def _read_dataset(ds, variable: str, index: tuple) -> np.ndarray:
+    return np.asarray(ds[variable][index].values)  # only the indexed part is read (a zarr map: lazily)
 
 
 def open_maps(sources: Sequence) -> list[Map]:
@@ -159,31 +159,71 @@ def grid(values: np.ndarray) -> tuple[float, float]:
     return 0.0, 1.0
 
 
-def plane(m: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
+def plane(m: Map, variable: str, picks: Mapping[str, int], win: Window | None = None) -> tuple[str, str, np.ndarray]:
     """(y axis, x axis, values (ny, nx) as float64) of `variable` where the other axes take the indices
-    `picks` (default 0).  captured: 0 or 1; t_capture: NaN where not captured, as in the PNG."""
+    `picks` (default 0); win: only that window's cells are read (None: the whole plane).  captured: 0 or 1;
+    t_capture: NaN where not captured, as in the PNG."""
     if variable not in m.variables:
         raise InputError(f"explore: {m.name} has no variable {variable!r}; allowed: {', '.join(m.variables)}")
-    da = m.ds[variable]
-    dims = da.dims
+    dims = m.dims[variable]
     y, x = plane_axes(m, dims)
-    index = tuple(slice(None) if d in (y, x) else int(picks.get(d, 0)) for d in dims)
-    values = np.asarray(da[index].values, float)  # only the plane is read (a zarr map: lazily)
+    rows, cols = (slice(win.y0, win.y1, win.step), slice(win.x0, win.x1, win.step)) if win else (slice(None),) * 2
+    index = tuple(rows if d == y else cols if d == x else int(picks.get(d, 0)) for d in dims)
+    values = np.asarray(m.read(variable, index), float)  # only the plane's window is read
     if y == x:
         values = values[:, None] if len(m.coords(y)) > 1 else values.reshape(1, 1)
     elif dims.index(y) > dims.index(x):
         values = values.T
     if variable == "t_capture" and "captured" in m.variables:
-        values = np.where(plane(m, "captured", picks)[2] > 0, values, np.nan)
+        values = np.where(plane(m, "captured", picks, win)[2] > 0, values, np.nan)
     return y, x, values
 
 
-def diverged(m: Map, picks: Mapping[str, int]) -> np.ndarray | None:
-    """Cells of the plane whose run diverged or met a non-finite torque (None: a map without status)."""
+def plane_shape(m: Map, variable: str) -> tuple[int, int]:
+    """(ny, nx) of a variable's plane (a map of one axis: (n, 1))."""
+    y, x = plane_axes(m, m.dims[variable])
+    return len(m.coords(y)), len(m.coords(x)) if x != y else 1
+
+
+def diverged(m: Map, picks: Mapping[str, int], win: Window | None = None) -> np.ndarray | None:
+    """Cells of the plane (its window) whose run diverged or met a non-finite torque (None: a map without status)."""
     if "status" not in m.variables:
         return None
-    codes = {name: int(code) for code, name in m.ds.attrs.get("status_codes", {"0": "completed"}).items()}
-    return plane(m, "status", picks)[2] != codes.get("completed", 0)
+    codes = {name: int(code) for code, name in m.attrs.get("status_codes", {"0": "completed"}).items()}
+    return plane(m, "status", picks, win)[2] != codes.get("completed", 0)
+
+
+def limits(values: np.ndarray) -> tuple[float, float] | None:
+    """(lowest, highest) finite value (None: none is finite): a heatmap's colour scale, over its whole plane."""
+    finite = values[np.isfinite(values)]
+    return (float(finite.min()), float(finite.max())) if finite.size else None
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaneView:
+    """What a heatmap shows: the (y, x) axes, the window of the plane in sight, its cells' values, the colour
+    scale's limits over the whole plane, the hover's columns (the window's values of each, by the text it shows
+    them with) and the diverged cells (None: a map without status)."""
+
+    y: str
+    x: str
+    win: Window
+    values: np.ndarray
+    limits: tuple[float, float] | None
+    columns: Mapping[str, np.ndarray]
+    diverged: np.ndarray | None
+
+
+def plane_view(m: Map, variable: str, picks: Mapping[str, int], rows=None, cols=None,
+               max_cells: int = MAX_VIEW_CELLS) -> PlaneView:
+    """The heatmap of `variable` under the slice `picks`, in sight of index ranges rows, cols (None: all; coarsened
+    to at most max_cells): only the window of each variable is read, the whole plane of `variable` alone (its
+    colour scale)."""
+    y, x = plane_axes(m, m.dims[variable])
+    win = window(plane_shape(m, variable), rows, cols, max_cells=max_cells)
+    columns = {label(v): plane(m, v, picks, win)[2] for v in m.variables if plane_axes(m, m.dims[v]) == (y, x)}
+    return PlaneView(y, x, win, plane(m, variable, picks, win)[2], limits(plane(m, variable, picks)[2]), columns,
+                     diverged(m, picks, win))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,11 +272,7 @@ def cell_values(m: Map, index: Mapping[str, int]) -> dict[str, float]:
 
 def cell_record(m: Map, index: Mapping[str, int]) -> dict[str, float]:
     """Every variable of the map at a cell."""
-    out = {}
-    for v in m.variables:
-        da = m.ds[v]
-        out[v] = float(np.asarray(da.values[tuple(int(index[d]) for d in da.dims)]))
-    return out
+    return {v: float(m.read(v, tuple(int(index[d]) for d in dims))) for v, dims in m.dims.items()}
 
 
 def check_index(m: Map, index: Mapping[str, int]) -> dict[str, int]:
@@ -275,7 +311,7 @@ def disagreeing(a: Map, b: Map, picks: Mapping[str, int]) -> np.ndarray:
 
 def marks(m: Map) -> list[tuple[str, list[tuple[float, float]], str]]:
     """The paper's and the documented gains that lie on a Sigma1 (kp, kd) map: (label, [(kp, kd)], colour)."""
-    return gain_marks(m.ds) if not m.score_map else []
+    return gain_marks(m.attrs, m.axis_values) if not m.score_map else []
 
 
 # --- the view in a URL ---------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ Sigma1 map, the map's title, cell edges and log spacing (the PNG of `spong_mj.vi
 from __future__ import annotations
 
 import textwrap
+from typing import Mapping
 
 import numpy as np
 
@@ -46,26 +47,26 @@ def edges(c: np.ndarray, log: bool = False) -> np.ndarray:
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def map_title(ds) -> str:
-    """Two lines: what was mapped and the capture rule; how much was captured, engine, dtype, duration, x0."""
-    meta = ds.attrs
-    cap = ds["captured"].values
+def map_title(meta: Mapping, captured: np.ndarray) -> str:
+    """Two lines of a map's metadata (its Dataset's attrs) and its captured cells: what was mapped and the capture
+    rule; how much was captured, engine, dtype, duration, x0."""
+    cap = np.asarray(captured)
     head = textwrap.shorten(pretty(meta["description"].split("; ")[0]), 110, placeholder=" ...")
     capture = pretty(meta.get("capture_rule", "").split(": ", 1)[-1].split(";")[0])
     return (f"{head}; {capture}\n{int(cap.sum())}/{cap.size} captured; {meta['engine']} {meta['dtype']},"
             f" {meta['config']['duration']:g} s from x0 = ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})")
 
 
-def gain_marks(ds) -> list[tuple[str, list[tuple[float, float]], str]]:
-    """The marks of a Sigma1 map whose first two axes of more than one value are (kp, kd): the paper's (16, 8),
-    (20, 8) and the documented setting where they lie on the map, as (label, [(kp, kd), ...], colour)."""
-    from spong_mj.maps.analysis import gain_axis_names
+def gain_marks(meta: Mapping, axis_values: Mapping[str, np.ndarray]) -> list[tuple[str, list[tuple[float, float]], str]]:
+    """The marks of a Sigma1 map (its metadata, with 'axes', and each axis's values) whose first two gain axes of
+    more than one value are (kp, kd): the paper's (16, 8), (20, 8) and the documented setting where they lie on the
+    map, as (label, [(kp, kd), ...], colour)."""
+    from spong_mj.maps.analysis import gain_axes
 
-    meta = ds.attrs
-    names = [n for n in gain_axis_names(ds) if len(ds[n].values) > 1]
+    names = [n for n in gain_axes(meta["axes"]) if len(axis_values[n]) > 1]
     if names[:2] != ["kp", "kd"] or meta.get("config", {}).get("controller") != "pfl1":
         return []
-    x, y = ds["kd"].values, ds["kp"].values
+    x, y = np.asarray(axis_values["kd"], float), np.asarray(axis_values["kp"], float)
     ex, ey = edges(x, geometric(x)), edges(y, geometric(y))
     marks = []
     paper = [(kp, kd) for kp, kd in PAPER_GAINS if ex.min() <= kd <= ex.max() and ey.min() <= kp <= ey.max()]

@@ -203,7 +203,7 @@ def plot_map(ds, path: str | Path) -> Path:
     cmap = colormap("viridis_r" if not robust else "viridis").with_extremes(bad=NOT_CAPTURED)
     finite = value[np.isfinite(value)]
     vmin, vmax = (0.0, 1.0) if robust else ((finite.min(), finite.max()) if finite.size else (0, 1))
-    marks = gain_marks(ds)
+    marks = gain_marks(ds.attrs, coords)
     for ax, idx in zip(axs.flat, panels):
         v = value[(slice(None), slice(None)) + idx]
         d = diverged[(slice(None), slice(None)) + idx]
@@ -235,7 +235,7 @@ def plot_map(ds, path: str | Path) -> Path:
     handles = status_legend(robust) + axs.flat[0].get_legend_handles_labels()[0]
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False,
                bbox_to_anchor=(0.5, 0.0))  # below the panels (the PNG's tight box takes it in)
-    title = map_title(ds)
+    title = map_title(ds.attrs, ds["captured"].values)
     if step > 1:
         plane = " x ".join(str(full[n].size) for n in gain_axis_names(full) if full[n].size > 1)
         title = title.replace(" captured; ", f" captured (every {ordinal(step)} cell of {plane} drawn); ", 1)

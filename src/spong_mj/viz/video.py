@@ -8,9 +8,9 @@
     video.render([traj, other], out="renders/compare.mp4")  # side by side
 
 Frame k shows the state at t = start + k / fps (the nearest physics sample), with a fading
-trace of the tip and the time, mode, torque and energy burnt into the pixels.  MuJoCo (and
+trace of the tip and the time, mode, torque and energy burnt into the pixels.  MuJoCo, PIL (and
 JAX) are imported where they are used, so that importing this module changes nothing and
-`use_offscreen_gl()` can still come first.
+`use_offscreen_gl()` can still come first (and costs the explorer's start nothing).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
 
 from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
@@ -34,6 +33,7 @@ from spong_mj.core.options import Option, declare
 
 if TYPE_CHECKING:
     import mujoco
+    from PIL import ImageFont
 
     from spong_mj.engines.trajectory import Trajectory
     from spong_mj.model.mjcf import AcrobotModel
@@ -204,6 +204,8 @@ class Painter:
 
     def overlay(self, image: np.ndarray, run: Run, i: int) -> np.ndarray:
         """Time, mode, torque and energy in a box at the top left; the run's label at the bottom left."""
+        from PIL import Image, ImageDraw
+
         from spong_mj.control.supervisor import BALANCE
 
         img = Image.fromarray(image)
@@ -243,6 +245,8 @@ class Painter:
 
 @functools.lru_cache
 def font_of_size(size: int) -> ImageFont.FreeTypeFont:
+    from PIL import ImageFont
+
     return ImageFont.load_default(size=size)
 
 
@@ -290,6 +294,8 @@ def png_writer(path: Path) -> Iterator[Callable[[np.ndarray], None]]:
             first.append(frame)
 
     yield add_image
+    from PIL import Image
+
     with atomic_path(path) as tmp:
         Image.fromarray(first[0]).save(tmp, format="PNG")
 
