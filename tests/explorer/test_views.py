@@ -74,10 +74,18 @@ def test_a_big_map_is_sent_coarsened_and_a_zoom_fetches_its_finer_cells():
     assert full.size <= MAX_VIEW_CELLS
     step = int(np.ceil(np.sqrt(n * n / MAX_VIEW_CELLS)))
     np.testing.assert_array_equal(full, values[::step, ::step].astype(np.float32))
+    hover = {text: p.heats[0].source.data[f"v_{i}"][0] for i, (text, _) in enumerate(p.heats[0].hover.tooltips[2:])}
+    captured = p.maps[0].read("captured", ())
+    np.testing.assert_array_equal(hover["captured"], captured[::step, ::step].astype(np.float32))
+    whole = (np.nanmin(values), np.nanmax(values))  # the colour scale: the whole plane's, not the sent cells'
+    assert (p.heats[0].mapper.low, p.heats[0].mapper.high) == pytest.approx(whole, rel=0, abs=0)
     kd, kp = p.maps[0].coords("kd"), p.maps[0].coords("kp")
     zoom = types.SimpleNamespace(x0=kd[100], x1=kd[300], y0=kp[1000], y1=kp[1200])
     p.on_range(0, zoom)
     np.testing.assert_array_equal(shown(p.heats[0]), values[1000:1201, 100:301].astype(np.float32))
+    hover = p.heats[0].source.data
+    np.testing.assert_array_equal(hover["axis_y"][0][:, 0], kp[1000:1201].astype(np.float32))
+    assert (p.heats[0].mapper.low, p.heats[0].mapper.high) == pytest.approx(whole, rel=0, abs=0)
 
 
 def test_two_maps_side_by_side_and_their_difference_with_the_disagreeing_cells_marked():

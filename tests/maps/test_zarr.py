@@ -38,6 +38,17 @@ def test_a_zarr_map_equals_the_map_file_of_the_same_chunks_and_opens_lazily(tmp_
     opened = sm.open_map(tmp_path / "m.zarr")
     assert not isinstance(opened["t_capture"].variable._data, np.ndarray)  # read when indexed
     same(opened, ref)
+    # the explorer reads the store's planes, windows of them and cells as the map file's
+    from spong_mj.explorer.views import as_map, cell_record, plane, window
+
+    zm, fm = as_map(tmp_path / "m.zarr"), as_map(tmp_path / "m.npz")
+    assert (zm.axes, zm.variables, dict(zm.dims)) == (fm.axes, fm.variables, dict(fm.dims))
+    win = window((3, 5), max_cells=4)  # every 2nd cell
+    assert win.step == 2
+    for v in fm.variables:
+        np.testing.assert_array_equal(plane(zm, v, {})[2], plane(fm, v, {})[2], err_msg=v)
+        np.testing.assert_array_equal(plane(zm, v, {}, win)[2], plane(fm, v, {})[2][::2, ::2], err_msg=v)
+    np.testing.assert_equal(cell_record(zm, {"kp": 2, "kd": 3}), cell_record(fm, {"kp": 2, "kd": 3}))
     assert opened.attrs["config"] == ref.attrs["config"] and opened.attrs["chunk"] == 5
     assert sm.summary(opened).splitlines()[:2] == sm.summary(ref).splitlines()[:2]
     assert sm.gain_map("pfl1", out=tmp_path / "m.zarr", chunk=5, **KW).attrs["timing"] == opened.attrs["timing"]
