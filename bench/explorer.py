@@ -5,8 +5,9 @@ the baseline of drawing the same map's PNG (`plot_map`) in the same run.
     .venv/bin/python bench/explorer.py [--rounds 6] [--big 4096] [--clicks 5] [--against OTHER/src]
 
 The 256 x 256 page is started `--rounds` times in one browser (the first is the browser's first page, reported
-apart); `--against` runs another checkout's explorer (its `src` first on PYTHONPATH, e.g. a git worktree of the
-commit before) alternately with this one's, each figure printed for both.  Needs Debian's chromium and
+apart), `--clicks` cells clicked in each; the big map's page twice; `--against` runs another checkout's explorer
+(its `src` first on PYTHONPATH, e.g. a git worktree of the commit before) alternately with this one's, each figure
+printed for both.  Needs Debian's chromium and
 chromium-driver (as the browser tests).
 """
 
@@ -48,11 +49,17 @@ def page_time(driver, path: Path, src: str | None) -> tuple[float, float, subpro
     """(s from the command's start to its URL line, s to the heatmap's cells in the browser, the process); src: the
     checkout's `src` to run (None: this one's)."""
     env = dict(os.environ, PYTHONPATH=src) if src else None
+    errors = tempfile.TemporaryFile("w+")  # a file, not a pipe: the server's log cannot fill it and stall it
     start = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "spong_mj.explore", str(path), "--no-video"], stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, cwd=ROOT, env=env)
-    url = re.search(r"at (\S+) \(", proc.stdout.readline()).group(1)
+                            stderr=errors, text=True, cwd=ROOT, env=env)
+    found = re.search(r"at (\S+) \(", proc.stdout.readline())
     listening = time.perf_counter() - start
+    if not found:
+        proc.wait(30)
+        errors.seek(0)
+        raise SystemExit(f"the explorer did not start (exit {proc.returncode}): {errors.read()[-2000:]}")
+    url = found.group(1)
     driver.set_script_timeout(120)
     driver.get(url)
     driver.execute_async_script(HEATMAP_SHOWN)
@@ -68,8 +75,8 @@ def spread(values: list[float]) -> str:
     return f"median {statistics.median(values):.2f} s ({min(values):.2f}-{max(values):.2f} s, {len(values)} rounds)"
 
 
-def clicks(driver, ds, n: int) -> str:
-    """Click n cells of the shown 256 x 256 map, one after the other: the first's time and the others'."""
+def clicks(driver, ds, n: int) -> list[float]:
+    """Click n cells of the shown 256 x 256 map, one after the other: each one's time to its run shown."""
     kp, kd = ds["kp"].values, ds["kd"].values
     rng = np.random.default_rng(0)
     assert len(image(driver)[1]) == ds["t_capture"].size  # every cell came
@@ -82,12 +89,11 @@ def clicks(driver, ds, n: int) -> str:
         wait_for(driver, "return window._answered !== null && window._model('runs').text.includes('(float64)');", 60)
         clicked, answered = driver.execute_script("return [window._clicked, window._answered];")
         answers.append((answered - clicked) / 1000)
-    later = answers[1:] or answers
-    return (f"the first, right after the page appeared (the server's warm-up still running), {answers[0]:.2f} s;"
-            f" the next {len(later)}: median {np.median(later):.2f} s, max {max(later):.2f} s")
+    return answers
 
 
 def big_map(driver, path: Path, src: str | None) -> str:
+    """The big map's page: its time to the coarsened heatmap, then a zoom's to its finer cells."""
     listening, ready, proc = page_time(driver, path, src)
     try:
         cells = len(image(driver)[1])  # read after the timing
@@ -123,22 +129,31 @@ def main() -> None:
         plot_map(ds, folder / "large.png")
         print(f"baseline: plot_map of the 256 x 256 map (in process, map open): {time.perf_counter() - t:.2f} s")
         times = {name: [] for name in versions}
+        answers = {name: [] for name in versions}
         for k in range(max(1, args.rounds)):
             for name, src in (versions.items() if k % 2 == 0 else reversed(versions.items())):
                 listening, ready, proc = page_time(driver, large, src)
-                if k == 0 and name == next(iter(versions)):
-                    print(f"256 x 256 map, {name}, the browser's first page: command to listening {listening:.2f} s,"
-                          f" to the heatmap's cells in the browser {ready:.2f} s")
-                else:
-                    times[name].append((listening, ready))
-                if k == 0:
-                    print(f"clicks ({name}; 20 s rollouts on MuJoCo C, the page's clock from the mouse's press to the"
-                          f" runs' text): {clicks(driver, ds, args.clicks)}")
-                stop(proc)
+                try:
+                    if k == 0 and name == next(iter(versions)):
+                        print(f"256 x 256 map, {name}, the browser's first page: command to listening"
+                              f" {listening:.2f} s, to the heatmap's cells in the browser {ready:.2f} s")
+                    else:
+                        times[name].append((listening, ready))
+                    if args.clicks:
+                        answers[name].append(clicks(driver, ds, args.clicks))
+                finally:
+                    stop(proc)
         for name, pairs in times.items():
             if pairs:
                 print(f"256 x 256 map, {name}: command to listening {spread([p[0] for p in pairs])}; to the heatmap's"
                       f" cells in the browser {spread([p[1] for p in pairs])}")
+            if answers[name]:
+                later = [a for run in answers[name] for a in run[1:]]
+                print(f"clicks, {name} (20 s rollouts on MuJoCo C, the page's clock from the mouse's press to the"
+                      f" runs' text): the first of each page, right after it appeared (the server's warm-up may still"
+                      f" run), {spread([run[0] for run in answers[name]])}"
+                      + (f"; the others: median {statistics.median(later):.2f} s, max {max(later):.2f} s ({len(later)})"
+                         if later else ""))
         if not args.big:
             return
         n = args.big

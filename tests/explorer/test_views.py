@@ -88,6 +88,43 @@ def test_a_big_map_is_sent_coarsened_and_a_zoom_fetches_its_finer_cells():
     assert (p.heats[0].mapper.low, p.heats[0].mapper.high) == pytest.approx(whole, rel=0, abs=0)
 
 
+def test_planes_of_every_orientation_are_read_window_by_window():
+    """A map whose first axis has one value (the plane is (kd, kp): transposed), a map of one axis (its plane one
+    column, PAD) and a robust map's fraction (its diverged cells: those where every plant diverged, as the PNG)."""
+    from spong_mj.explorer.views import PAD, diverged, plane_shape, plane_view, window
+
+    rng = np.random.default_rng(1)
+    kd = np.linspace(1, 15, 9)
+    t = rng.random((1, 9)).astype(np.float32)
+    one_kp = as_map(map_dataset({"kp": np.array([20.0]), "kd": kd},
+                                {"captured": t > 0.3, "t_capture": t, "status": np.zeros((1, 9), np.int32)},
+                                dict(open_map(MAP).attrs)))
+    win = window(plane_shape(one_kp, "t_capture"), max_cells=5)
+    assert plane_shape(one_kp, "t_capture") == (9, 1) and win.step == 2
+    expect = np.where(t > 0.3, t, np.nan)[0, ::2][:, None]
+    np.testing.assert_array_equal(plane(one_kp, "t_capture", {}, win)[:2], ("kd", "kp"))
+    np.testing.assert_array_equal(plane(one_kp, "t_capture", {}, win)[2], expect)
+    one_axis_ds = map_dataset({"kd": kd}, {"captured": t[0] > 0.3, "t_capture": t[0],
+                                           "status": np.zeros(9, np.int32)}, dict(open_map(MAP).attrs))
+    one_axis = as_map(one_axis_ds)
+    y, x, values = plane(one_axis, "t_capture", {}, win)
+    assert (y, x) == ("kd", PAD) and plane_shape(one_axis, "t_capture") == (9, 1)
+    np.testing.assert_array_equal(values, expect)
+    p = page([one_axis_ds])
+    fig = p.heats[0].fig
+    assert shown(p.heats[0]).shape == (9, 1) and (fig.x_range.start, fig.x_range.end) == (-0.5, 0.5)
+    assert not fig.xaxis.visible and [text for text, _ in p.heats[0].hover.tooltips][:2] == ["kd [1/s]", "captured"]
+    # a robust map: cell (1, 2) diverged for every plant, (3, 4) for one of nine
+    ds = open_map(ROBUST).copy(deep=True)
+    ds["status"].values[1, 2] = 1
+    ds["status"].values[3, 4, 1, 2] = 1
+    robust = as_map(ds)
+    every = diverged(robust, {}, dims=robust.dims["robust_fraction"])
+    assert list(zip(*np.nonzero(every))) == [(1, 2)]
+    assert list(zip(*np.nonzero(diverged(robust, {"m2": 1, "I2": 2})))) == [(1, 2), (3, 4)]
+    np.testing.assert_array_equal(plane_view(robust, "robust_fraction", {}, None).diverged, every)
+
+
 def test_two_maps_side_by_side_and_their_difference_with_the_disagreeing_cells_marked():
     a = open_map(MAP)
     b = a.copy(deep=True)
@@ -207,7 +244,7 @@ def test_the_static_files_cells_are_the_marked_gains_then_each_verdict_in_turn()
 
 
 def test_clicked_runs_overlay_up_to_four_each_in_a_slot_of_its_own():
-    from spong_mj.explorer.page import MAX_RUNS
+    from spong_mj.explorer.views import MAX_RUNS
 
     p = page([MAP])
     runs = [p.runner.run(p.maps[0].name, {"kp": 18, "kd": kd}) for kd in range(MAX_RUNS + 1)]
@@ -230,7 +267,7 @@ def test_the_first_document_holds_the_heatmap_and_the_time_plots_follow_once_sho
     from bokeh.events import DocumentReady
 
     from spong_mj.explorer.figures import TRACES
-    from spong_mj.explorer.page import MAX_RUNS
+    from spong_mj.explorer.views import MAX_RUNS
 
     p = page([MAP])
     names = {m.name for m in p.doc.models}
@@ -268,9 +305,9 @@ print(json.dumps(cell_record(maps[0], {a: 1 for a in maps[0].axes})))
 
 
 def test_a_map_files_page_is_built_without_xarray_and_holds_what_open_map_reads():
-    """The command reads and checks its map files before it listens, and builds their page, with NumPy alone
-    (xarray and pandas' import, ~0.4 s on the 2-core CPU, are left to the first click): the heatmap holds
-    open_map's values, a cell's record is the Dataset's, and a Map of the Dataset has the same axes and variables."""
+    """The command reads and checks its .npz maps and builds their page with NumPy alone (no xarray or pandas:
+    ~0.4 s on the 2-core CPU): the heatmap holds open_map's values, a cell's record is the Dataset's, and a Map of
+    the Dataset has the same axes and variables."""
     import json
 
     from spong_mj.explorer.views import cell_record
@@ -303,13 +340,15 @@ def test_each_tab_gets_a_page_of_its_own_with_its_links_view():
         for url in (explorer.url + "?var=peak_torque", explorer.url, explorer.url):
             assert urllib.request.urlopen(url, timeout=30).status == 200
         deadline = time.monotonic() + 60  # each tab's page is attached on the server's loop once built
-        while True:
+        while True:  # (its models indexed by the document once attached: read the select itself)
             docs = [s.document for s in explorer._server.get_sessions("/")]
-            if all(d.roots for d in docs) or time.monotonic() > deadline:
+            selects = [d.get_model_by_name("variable-select") for d in docs]
+            if None not in selects or time.monotonic() > deadline:
                 break
             time.sleep(0.05)
+        assert None not in selects, [getattr(r, "text", r) for d in docs for r in d.roots]  # a page's error line
         assert len(docs) == 3 and len({id(d.roots[0]) for d in docs}) == 3
-        shown = sorted(d.get_model_by_name("variable-select").value for d in docs)
+        shown = sorted(s.value for s in selects)
         assert shown == ["peak_torque", "t_capture", "t_capture"]
     finally:
         explorer.stop()
@@ -375,7 +414,6 @@ def test_a_server_that_cannot_start_raises_on_the_callers_thread(monkeypatch):
 
 
 NO_JAX_PAGE = """
-import json
 import sys
 import numpy as np
 from bokeh.document import Document

@@ -19,7 +19,7 @@ from bokeh.models import (
 from bokeh.palettes import Category10_10, RdBu11, Viridis256
 from bokeh.plotting import figure
 
-from spong_mj.explorer.views import Map, PlaneView, axis_label, grid, label, marks, uniform
+from spong_mj.explorer.views import PAD, Map, PlaneView, axis_label, grid, label, marks, uniform
 from spong_mj.viz.labels import NOT_CAPTURED
 
 RUN_COLORS = Category10_10
@@ -87,10 +87,12 @@ class Heatmap:
             palette = list(reversed(Viridis256)) if variable == "t_capture" else Viridis256
             self.mapper.update(palette=palette, low=lo, high=hi if hi > lo else lo + 1)
         self.colorbar.title = ("difference of " if diff else "") + label(variable)
-        self.hover.tooltips = [(axis_label(y), "@axis_y{0.[0000]}"), (axis_label(x), "@axis_x{0.[0000]}")] + [
+        axes = [(axis_label(y), "@axis_y{0.[0000]}")] + ([(axis_label(x), "@axis_x{0.[0000]}")] if x != PAD else [])
+        self.hover.tooltips = axes + [
             (text, f"@v_{i}{{0.[000]}}") for i, text in enumerate(view.columns)]
         self.fig.title.text = title
         self.fig.xaxis.axis_label, self.fig.yaxis.axis_label = axis_label(x), axis_label(y)
+        self.fig.xaxis.visible = x != PAD  # a map of one axis: one column
         if reset_range:
             full_x = (cx - 0.5 * wx, cx + (len(xs) - 0.5) * wx)
             full_y = (cy - 0.5 * wy, cy + (len(ys) - 0.5) * wy)

@@ -36,6 +36,7 @@ from spong_mj.explorer.views import (
     nearest,
     plane,
     plane_axes,
+    plane_limits,
     plane_view,
     same_axes,
     window,
@@ -66,6 +67,7 @@ class Page:
         self.variable = view.variable or self.primary.default_variable()
         self.picks = dict(view.picks)
         self.runs: list[tuple[int, CellRun]] = []  # (its slot in the time plots, the run), oldest first
+        self.scales: dict[tuple, tuple[float, float] | None] = {}  # by (map, variable, slice): a zoom reads its window
         modes = [(str(i), m.name) for i, m in enumerate(maps)]
         if len(maps) > 1:
             modes += [("side", f"{maps[0].name} | {maps[1].name}"), ("diff", f"{maps[1].name} − {maps[0].name}")]
@@ -195,7 +197,7 @@ class Page:
             for k, m in enumerate(self.shown()):
                 if only is not None and k != only:
                     continue
-                view = plane_view(m, self.variable, self.picks, *(ranges or (None, None)))
+                view = plane_view(m, self.variable, self.picks, self.scale(m), *(ranges or (None, None)))
                 step = view.win.step
                 coarse = f"; every {ordinal(step)} cell shown: zoom in for all" if step > 1 else ""
                 self.heats[k].show(m, view, variable=self.variable, title=f"{m.name}: {label(self.variable)}{coarse}",
@@ -203,6 +205,13 @@ class Page:
                 self.heats[k].mark_disagreeing([])
         self.mark_runs()
         self.update_url()
+
+    def scale(self, m: Map) -> tuple[float, float] | None:
+        """The colour scale of the variable's whole plane under the slice (read once per map, variable and slice)."""
+        key = (m.name, self.variable, tuple(sorted(self.picks.items())))
+        if key not in self.scales:
+            self.scales[key] = plane_limits(m, self.variable, self.picks)
+        return self.scales[key]
 
     def on_range(self, k: int, event) -> None:
         """A zoom or pan ended: send the finer cells of a big map's window."""
@@ -225,7 +234,9 @@ class Page:
         if iy is None or ix is None:
             return
         index = {a: int(self.picks.get(a, 0)) for a in m.axes}
-        index[y], index[x] = iy, ix
+        index[y] = iy
+        if x in index:  # not PAD
+            index[x] = ix
         self.request(m, index)
         if self.mode == "diff":
             self.request(self.maps[1], index)
@@ -319,7 +330,7 @@ class Page:
             for j, r in self.runs:
                 idx = dict(zip(self.maps_by_name(r.map).axes, r.index))
                 if r.map == m.name and all(idx.get(a, 0) == self.picks.get(a, 0) for a in m.axes if a not in (y, x)):
-                    px, py = heat.page_point(m, y, x, idx[y], idx[x])
+                    px, py = heat.page_point(m, y, x, idx[y], idx.get(x, 0))
                     pts.append((px, py, RUN_COLORS[j]))
             heat.mark_clicked(pts)
 

@@ -15,12 +15,15 @@ import html
 import logging
 import signal
 import threading
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.explorer.cells import CellRunner
-from spong_mj.explorer.views import MAX_RUNS, TITLE, Map, open_maps, view_from_query
+from spong_mj.explorer.views import MAX_RUNS, TITLE, Map, View, open_maps, view_from_query
+
+if TYPE_CHECKING:
+    from spong_mj.explorer.page import Page
 
 MAX_BODY_BYTES = 64 * 1024  # an HTTP request's body (the page sends none)
 MAX_MESSAGE_BYTES = 1024 * 1024  # a websocket message from the page (clicks, selections: a few hundred bytes)
@@ -64,9 +67,8 @@ class Explorer:
 
         def make_document(doc) -> None:
             """The tab's document: its page's models built on a worker thread while the page's HTML goes out and
-            the browser loads and runs Bokeh's scripts (served by this loop; ~0.3 s on the 2-core CPU, the page
-            ~0.1 s), attached once built, before the browser asks for them (its first message waits for the
-            attach)."""
+            the browser loads and runs Bokeh's scripts (served by this loop), attached once built, before the
+            browser asks for them (its first message waits for the attach)."""
             arguments = doc.session_context.request.arguments if doc.session_context else {}
             view = view_from_query(arguments, self.maps, MAX_RUNS)
             doc.title = TITLE
@@ -173,7 +175,7 @@ class Explorer:
         return f"Explorer({', '.join(m.name for m in self.maps)} at {self.url})"
 
 
-def build_page(maps: list[Map], runner: CellRunner, view):
+def build_page(maps: list[Map], runner: CellRunner, view: View) -> Page:
     """A tab's Page, on the worker thread (the page module's import, Bokeh's plotting, is left out of the command's
     start)."""
     from spong_mj.explorer.page import Page

@@ -13,7 +13,7 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.text import ordinal
-from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, plane_view
+from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, plane_limits, plane_view
 
 MAX_STATIC_CELLS = 1_000_000  # cells a static file holds (a bigger plane is coarsened: the file stays small)
 
@@ -26,7 +26,9 @@ def chosen_cells(m: Map, variable_plane: tuple[str, str], n: int, seed: int = 0)
 
     def add(iy: int, ix: int) -> None:
         index = {a: 0 for a in m.axes}
-        index[y], index[x] = int(iy), int(ix)
+        index[y] = int(iy)
+        if x in index:  # not PAD
+            index[x] = int(ix)
         if index not in picked and len(picked) < n:
             picked.append(index)
 
@@ -74,7 +76,7 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
     if variable not in m.variables:
         raise InputError(f"variable {variable!r}: allowed {', '.join(m.variables)}", options=("variable",),
                          context="explore_static")
-    view = plane_view(m, variable, {}, max_cells=MAX_STATIC_CELLS)
+    view = plane_view(m, variable, {}, plane_limits(m, variable, {}), max_cells=MAX_STATIC_CELLS)
     y, x = view.y, view.x
     heat = Heatmap("heatmap")
     coarse = f"; every {ordinal(view.win.step)} cell" if view.win.step > 1 else ""
@@ -95,8 +97,9 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
         add_run(figs, run.samples, color, legend=gains)
         rows.append(f"<tr><td style='color:{color};font-size:18px'>■</td><td>{html.escape(gains)}:"
                     f" {html.escape(run.map_verdict)}; {html.escape(run.run_verdict)}</td></tr>")
-    heat.mark_clicked([(*heat.page_point(m, y, x, r.index[m.axes.index(y)], r.index[m.axes.index(x)]),
-                        RUN_COLORS[k % len(RUN_COLORS)]) for k, r in enumerate(runs)])
+    cells = [dict(zip(m.axes, r.index)) for r in runs]
+    heat.mark_clicked([(*heat.page_point(m, y, x, c[y], c.get(x, 0)), RUN_COLORS[k % len(RUN_COLORS)])
+                       for k, c in enumerate(cells)])
     for fig in figs.values():
         if runs:
             fig.legend.click_policy = "hide"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 import os
 from pathlib import Path
@@ -22,6 +23,9 @@ from spong_mj.maps.files import map_axes, open_map, read_map_file, variable_dims
 from spong_mj.viz.labels import GAIN_UNITS, gain_marks
 
 MAX_VIEW_CELLS = 250_000  # cells the server sends for one view of a plane; a larger window is coarsened
+PAD = ""  # the second axis of the plane of a variable over one axis: one column, unlabelled
+ONE_COLUMN = np.zeros(1)
+ONE_COLUMN.flags.writeable = False
 MAX_RUNS = 4  # runs overlaid in the page's time plots (the cells a link reopens)
 TITLE = "spong_mj explorer"  # the page's tab
 # the gain map's variables as the page names them, with their units
@@ -33,11 +37,9 @@ LABELS = {"captured": ("captured", ""), "t_capture": ("time to capture", "s"),
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Map:
-    """A map the explorer serves, in NumPy: its name (the file's stem, or 'map N'), its axes in order with their
-    values, its metadata (`attrs`, with 'axes'), the axes of each variable it can show (numeric data variables
-    over its leading axes, in the map's order) and `read(variable, index)`: that variable's values at a positional
-    index (a file's arrays, read when the map is opened; a Dataset's when indexed, a zarr map's lazily).  No xarray:
-    a map file's page is built without importing it."""
+    """A map the explorer serves, in NumPy: its name (the file's stem, or 'map N'), axes with their values,
+    metadata (`attrs`, with 'axes'), the axes of each variable it shows (numeric, over its leading axes) and
+    `read(variable, index)`, the values at a positional index (a .npz map's page needs no xarray)."""
 
     name: str
     axes: tuple[str, ...]
@@ -55,8 +57,8 @@ class Map:
         return self.attrs.get("kind") == "score map"
 
     def coords(self, axis: str) -> np.ndarray:
-        """An axis's values (float, read-only)."""
-        return self.axis_values[axis]
+        """An axis's values (float, read-only); PAD's: one column at 0."""
+        return self.axis_values[axis] if axis != PAD else ONE_COLUMN
 
     def default_variable(self) -> str:
         for name in ("robust_fraction", "t_capture", self.attrs.get("score"), "performance"):
@@ -128,6 +130,8 @@ def label(variable: str) -> str:
 
 
 def axis_label(axis: str) -> str:
+    if axis == PAD:
+        return ""
     unit = GAIN_UNITS.get(axis, "")
     if axis in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2"):
         unit = "x nominal"
@@ -136,12 +140,10 @@ def axis_label(axis: str) -> str:
 
 def plane_axes(m: Map, dims: Sequence[str]) -> tuple[str, str]:
     """(y, x): the first two of `dims` with more than one value (padded with the others), as plot_map draws
-    them (the first axis up, the second across)."""
+    them (the first axis up, the second across); a variable over one axis: (that axis, PAD)."""
     many = [d for d in dims if len(m.coords(d)) > 1]
     picked = (many + [d for d in dims if d not in many])[:2]
-    if len(picked) == 1:
-        return picked[0], picked[0]
-    return picked[0], picked[1]
+    return picked[0], picked[1] if len(picked) > 1 else PAD
 
 
 def uniform(values: np.ndarray) -> bool:
@@ -170,8 +172,8 @@ def plane(m: Map, variable: str, picks: Mapping[str, int], win: Window | None = 
     rows, cols = (slice(win.y0, win.y1, win.step), slice(win.x0, win.x1, win.step)) if win else (slice(None),) * 2
     index = tuple(rows if d == y else cols if d == x else int(picks.get(d, 0)) for d in dims)
     values = np.asarray(m.read(variable, index), float)  # only the plane's window is read
-    if y == x:
-        values = values[:, None] if len(m.coords(y)) > 1 else values.reshape(1, 1)
+    if x == PAD:
+        values = values[:, None]
     elif dims.index(y) > dims.index(x):
         values = values.T
     if variable == "t_capture" and "captured" in m.variables:
@@ -181,28 +183,42 @@ def plane(m: Map, variable: str, picks: Mapping[str, int], win: Window | None = 
 
 def plane_shape(m: Map, variable: str) -> tuple[int, int]:
     """(ny, nx) of a variable's plane (a map of one axis: (n, 1))."""
-    y, x = plane_axes(m, m.dims[variable])
-    return len(m.coords(y)), len(m.coords(x)) if x != y else 1
+    return tuple(len(m.coords(a)) for a in plane_axes(m, m.dims[variable]))
 
 
-def diverged(m: Map, picks: Mapping[str, int], win: Window | None = None) -> np.ndarray | None:
-    """Cells of the plane (its window) whose run diverged or met a non-finite torque (None: a map without status)."""
+def diverged(m: Map, picks: Mapping[str, int], win: Window | None = None,
+             dims: Sequence[str] | None = None) -> np.ndarray | None:
+    """Cells of the plane (its window) whose run diverged or met a non-finite torque, for a variable over `dims`
+    (None: status's): where it lacks some of status's axes (a robust map's fraction), the cells where every value
+    of those diverged, as the PNG marks them.  None: a map without status, or a plane on other axes."""
     if "status" not in m.variables:
         return None
     codes = {name: int(code) for code, name in m.attrs.get("status_codes", {"0": "completed"}).items()}
-    return plane(m, "status", picks, win)[2] != codes.get("completed", 0)
+    status_dims = m.dims["status"]
+    dims = status_dims if dims is None else tuple(dims)
+    if plane_axes(m, dims) != plane_axes(m, status_dims):
+        return None
+    lacking = [d for d in status_dims if d not in dims]
+    every = itertools.product(*(range(len(m.coords(d))) for d in lacking))
+    return np.logical_and.reduce([plane(m, "status", {**picks, **dict(zip(lacking, k))}, win)[2]
+                                  != codes.get("completed", 0) for k in every])
 
 
 def limits(values: np.ndarray) -> tuple[float, float] | None:
-    """(lowest, highest) finite value (None: none is finite): a heatmap's colour scale, over its whole plane."""
+    """(lowest, highest) finite value (None: none is finite): a heatmap's colour scale."""
     finite = values[np.isfinite(values)]
     return (float(finite.min()), float(finite.max())) if finite.size else None
+
+
+def plane_limits(m: Map, variable: str, picks: Mapping[str, int]) -> tuple[float, float] | None:
+    """The colour scale of a variable's whole plane under the slice `picks` (the same however it is zoomed)."""
+    return limits(plane(m, variable, picks)[2])
 
 
 @dataclasses.dataclass(frozen=True)
 class PlaneView:
     """What a heatmap shows: the (y, x) axes, the window of the plane in sight, its cells' values, the colour
-    scale's limits over the whole plane, the hover's columns (the window's values of each, by the text it shows
+    scale's limits (the whole plane's), the hover's columns (the window's values of each, by the text it shows
     them with) and the diverged cells (None: a map without status)."""
 
     y: str
@@ -214,16 +230,17 @@ class PlaneView:
     diverged: np.ndarray | None
 
 
-def plane_view(m: Map, variable: str, picks: Mapping[str, int], rows=None, cols=None,
-               max_cells: int = MAX_VIEW_CELLS) -> PlaneView:
-    """The heatmap of `variable` under the slice `picks`, in sight of index ranges rows, cols (None: all; coarsened
-    to at most max_cells): only the window of each variable is read, the whole plane of `variable` alone (its
-    colour scale)."""
+def plane_view(m: Map, variable: str, picks: Mapping[str, int], scale: tuple[float, float] | None, rows=None,
+               cols=None, max_cells: int = MAX_VIEW_CELLS) -> PlaneView:
+    """The heatmap of `variable` under the slice `picks` with colour scale `scale` (`plane_limits`), in sight of
+    index ranges rows, cols (None: all; coarsened to at most max_cells): only the window of each variable is
+    read."""
     y, x = plane_axes(m, m.dims[variable])
     win = window(plane_shape(m, variable), rows, cols, max_cells=max_cells)
-    columns = {label(v): plane(m, v, picks, win)[2] for v in m.variables if plane_axes(m, m.dims[v]) == (y, x)}
-    return PlaneView(y, x, win, plane(m, variable, picks, win)[2], limits(plane(m, variable, picks)[2]), columns,
-                     diverged(m, picks, win))
+    values = plane(m, variable, picks, win)[2]
+    columns = {label(v): values if v == variable else plane(m, v, picks, win)[2] for v in m.variables
+               if plane_axes(m, m.dims[v]) == (y, x)}
+    return PlaneView(y, x, win, values, scale, columns, diverged(m, picks, win, m.dims[variable]))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,10 +30,10 @@ def check_gain_map(ds, who: str, instead: str = ""):
 
 def gain_axis_names(ds) -> list[str]:
     """The map's gain axes (the law's gains and rho), in order: all axes but plant factors and seed."""
-    return gain_axes(map_axes(ds))
+    return gain_names(map_axes(ds))
 
 
-def gain_axes(axes) -> list[str]:
+def gain_names(axes) -> list[str]:
     """The gain axes among a map's axes (in order): all but plant factors and seed."""
     return [k for k in axes if k not in PLANT_AXES and k != "seed"]
 

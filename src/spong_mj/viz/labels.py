@@ -57,13 +57,14 @@ def map_title(meta: Mapping, captured: np.ndarray) -> str:
             f" {meta['config']['duration']:g} s from x0 = ({', '.join(f'{v:.3g}' for v in meta['config']['x0'])})")
 
 
-def gain_marks(meta: Mapping, axis_values: Mapping[str, np.ndarray]) -> list[tuple[str, list[tuple[float, float]], str]]:
+def gain_marks(meta: Mapping, axis_values: Mapping[str, np.ndarray]) -> list[tuple[str, list[tuple[float, float]],
+                                                                                 str]]:
     """The marks of a Sigma1 map (its metadata, with 'axes', and each axis's values) whose first two gain axes of
     more than one value are (kp, kd): the paper's (16, 8), (20, 8) and the documented setting where they lie on the
     map, as (label, [(kp, kd), ...], colour)."""
-    from spong_mj.maps.analysis import gain_axes
+    from spong_mj.maps.analysis import gain_names
 
-    names = [n for n in gain_axes(meta["axes"]) if len(axis_values[n]) > 1]
+    names = [n for n in gain_names(meta["axes"]) if len(axis_values[n]) > 1]
     if names[:2] != ["kp", "kd"] or meta.get("config", {}).get("controller") != "pfl1":
         return []
     x, y = np.asarray(axis_values["kd"], float), np.asarray(axis_values["kp"], float)

@@ -9,8 +9,8 @@
 
 Frame k shows the state at t = start + k / fps (the nearest physics sample), with a fading
 trace of the tip and the time, mode, torque and energy burnt into the pixels.  MuJoCo, PIL (and
-JAX) are imported where they are used, so that importing this module changes nothing and
-`use_offscreen_gl()` can still come first (and costs the explorer's start nothing).
+JAX) are imported where they are used, so that importing this module changes nothing (and costs the
+explorer's start nothing) and `use_offscreen_gl()` can still come first.
 """
 
 from __future__ import annotations
