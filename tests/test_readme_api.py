@@ -452,12 +452,12 @@ def test_rank_robustness_runs_and_writes_the_commands_report(tmp_path):
     kw = dict(vary=[("m2", 10.0, 1)], engine="analytic", dtype="float32")
     rows = sm.rank_robustness(controller="pfl1", gain={"kp": 40.0, "kd": 8.0},
                               out=tmp_path / "r.json", **kw)
-    assert rows[0]["captured_fraction"] >= rows[-1]["captured_fraction"] and all(r["n_plants"] == 1 for r in rows)
-    assert "pfl1 (kp 40, kd 8)" in [r["candidate"] for r in rows]
+    assert rows[0].captured_fraction >= rows[-1].captured_fraction and all(r.n_plants == 1 for r in rows)
+    assert "pfl1 (kp 40, kd 8)" in [r.candidate for r in rows]
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["vary"] == [["m2", 10.0, 1]] and report["feedback"] == "continuous"
     assert [(r["candidate"], r["captured_fraction"]) for r in report["rows"]] == [
-        (r["candidate"], r["captured_fraction"]) for r in rows]
+        (r.candidate, r.captured_fraction) for r in rows]
     with pytest.raises(InputError, match=r"out .*r.json exists: choose another out, or give force=True"):
         sm.rank_robustness(out=tmp_path / "r.json", **kw)
 
@@ -510,8 +510,8 @@ def test_validation_report_runs_without_the_global_x64_flag():
     with jax.enable_x64(False):  # the conftest turns it on; a user's session has it off
         r = sm.validation_report(states=3, duration=0.05, set={"I1": 0.09})
         assert not jax.config.jax_enable_x64
-    assert r["n_states"] == 3 and r["params"]["I1"] == 0.09 and r["passive"]["duration"] == 0.05
-    assert r["mass_matrix_max_rel_error"] < 1e-12 and r["mjx_bias_max_rel_error"] < 1e-12
+    assert r.n_states == 3 and r.params["I1"] == 0.09 and r.passive["duration"] == 0.05
+    assert r.mass_matrix_max_rel_error < 1e-12 and r.mjx_bias_max_rel_error < 1e-12
 
 
 # --- item 5: NumPy scalars and 0-d arrays are numbers -------------------------------------------------
