@@ -49,26 +49,33 @@ def page_time(driver, path: Path, src: str | None) -> tuple[float, float, subpro
     """(s from the command's start to its URL line, s to the heatmap's cells in the browser, the process); src: the
     checkout's `src` to run (None: this one's)."""
     env = dict(os.environ, PYTHONPATH=src) if src else None
-    errors = tempfile.TemporaryFile("w+")  # a file, not a pipe: the server's log cannot fill it and stall it
-    start = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "spong_mj.explore", str(path), "--no-video"], stdout=subprocess.PIPE,
-                            stderr=errors, text=True, cwd=ROOT, env=env)
-    found = re.search(r"at (\S+) \(", proc.stdout.readline())
-    listening = time.perf_counter() - start
-    if not found:
-        proc.wait(30)
-        errors.seek(0)
-        raise SystemExit(f"the explorer did not start (exit {proc.returncode}): {errors.read()[-2000:]}")
-    url = found.group(1)
-    driver.set_script_timeout(120)
-    driver.get(url)
-    driver.execute_async_script(HEATMAP_SHOWN)
+    with tempfile.TemporaryFile("w+") as errors:  # a file, not a pipe: the server's log cannot fill it and stall it
+        start = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "spong_mj.explore", str(path), "--no-video"],
+                                stdout=subprocess.PIPE, stderr=errors, text=True, cwd=ROOT, env=env)
+        try:
+            found = re.search(r"at (\S+) \(", proc.stdout.readline())
+            listening = time.perf_counter() - start
+            if not found:
+                stop(proc)
+                errors.seek(0)
+                raise SystemExit(f"the explorer did not start (exit {proc.returncode}): {errors.read()[-2000:]}")
+            driver.set_script_timeout(120)
+            driver.get(found.group(1))
+            driver.execute_async_script(HEATMAP_SHOWN)
+        except BaseException:
+            stop(proc)
+            raise
     return listening, time.perf_counter() - start, proc
 
 
 def stop(proc: subprocess.Popen) -> None:
     proc.terminate()
-    proc.wait(30)
+    try:
+        proc.wait(30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def spread(values: list[float]) -> str:

@@ -19,9 +19,10 @@ from commands import run_fresh_python
 from spong_mj.core.errors import InputError
 from spong_mj.explorer import cells as cells_module
 from spong_mj.explorer.cells import CellRunner
+from spong_mj.explorer.links import View, parse_query, view_from_query
 from spong_mj.explorer.page import Page
 from spong_mj.explorer.static import chosen_cells
-from spong_mj.explorer.views import MAX_VIEW_CELLS, View, as_map, open_maps, parse_query, plane, view_from_query
+from spong_mj.explorer.views import MAX_VIEW_CELLS, as_map, open_maps, plane
 from spong_mj.maps.files import map_dataset, open_map
 
 ROOT = Path(__file__).parents[2]
@@ -123,6 +124,86 @@ def test_planes_of_every_orientation_are_read_window_by_window():
     assert list(zip(*np.nonzero(every))) == [(1, 2)]
     assert list(zip(*np.nonzero(diverged(robust, {"m2": 1, "I2": 2})))) == [(1, 2), (3, 4)]
     np.testing.assert_array_equal(plane_view(robust, "robust_fraction", {}, None).diverged, every)
+
+
+def test_a_zoom_reads_only_its_window_and_a_new_variable_keeps_the_zoom():
+    """After the first view (its colour scale: the whole plane, once) a zoom and a variable switched in the zoomed
+    view read only the window's cells of every variable; the difference of two big maps too."""
+    import dataclasses
+
+    m = open_maps([big_map(2048)])[0]
+    reads = []
+
+    def recording(variable, index):
+        values = m.read(variable, index)
+        reads.append((variable, np.size(values)))
+        return values
+
+    watched = dataclasses.replace(m, read=recording)
+    p = Page([watched], CellRunner([watched], video=False), View())
+    p.attach(Document())
+    kd, kp = m.coords("kd"), m.coords("kp")
+    reads.clear()
+    p.on_range(0, types.SimpleNamespace(x0=kd[100], x1=kd[300], y0=kp[1000], y1=kp[1200]))
+    assert reads and max(n for _, n in reads) == 201 * 201
+    fig = p.heats[0].fig  # the page's range follows the zoom (the browser sets it)
+    fig.x_range.update(start=kd[100], end=kd[300])
+    fig.y_range.update(start=kp[1000], end=kp[1200])
+    reads.clear()
+    p.set_variable("status")
+    assert [v for v, n in reads if n > 201 * 201] == ["status"]  # its colour scale, once; the rest: the window
+    values = plane(m, "status", {})[2]
+    np.testing.assert_array_equal(shown(p.heats[0]), values[1000:1201, 100:301].astype(np.float32))
+    reads.clear()
+    p.set_variable("t_capture")  # its scale read before
+    assert reads and max(n for _, n in reads) == 201 * 201
+    d = Page([watched, watched], CellRunner([watched], video=False), View("diff", "t_capture"))
+    d.attach(Document())
+    reads.clear()
+    d.on_range(0, types.SimpleNamespace(x0=kd[100], x1=kd[300], y0=kp[1000], y1=kp[1200]))
+    assert reads and max(n for _, n in reads) == 201 * 201
+    window_ = plane(m, "t_capture", {})[2][1000:1201, 100:301]
+    np.testing.assert_array_equal(shown(d.heats[0]), (window_ - window_).astype(np.float32))  # NaN: not captured
+
+
+def test_a_one_axis_maps_click_names_its_one_axis():
+    kd = np.linspace(1, 15, 9)
+    t = np.linspace(1, 2, 9).astype(np.float32)
+    p = page([map_dataset({"kd": kd}, {"captured": t > 1.2, "t_capture": t, "status": np.zeros(9, np.int32)},
+                          dict(open_map(MAP).attrs))])
+    asked = []
+    p.request = lambda m, index: asked.append(index)
+    p.on_tap(0, types.SimpleNamespace(x=0.1, y=kd[3]))
+    assert asked == [{"kd": 3}]
+    run = types.SimpleNamespace(map=p.maps[0].name, index=(3,))
+    p.runs = [(0, run)]
+    p.mark_runs()
+    assert (p.heats[0].clicked.data["x"], p.heats[0].clicked.data["y"]) == ([0.0], [kd[3]])
+
+
+def test_a_robust_map_of_one_gain_value_marks_and_samples_its_verdicts_on_their_planes():
+    """kp varied, kd of one value, three plants: the fraction's plane is (kp, kd), the verdicts' (kp, m2); the
+    black cells of the fraction are those where every plant diverged; the static file's sampled cells lie in the
+    map and a diverged sample is a diverged run."""
+    rng = np.random.default_rng(2)
+    status = np.zeros((5, 1, 3), np.int32)
+    status[1, 0, :] = 1  # every plant
+    status[3, 0, 2] = 1  # one plant
+    captured = rng.random((5, 1, 3)) < 0.5
+    arrays = {"captured": captured, "t_capture": np.where(captured, 3.0, np.nan).astype(np.float32),
+              "status": status, "robust_fraction": captured.mean(-1)}
+    meta = dict(open_map(ROBUST).attrs)
+    m = as_map(map_dataset({"kp": np.linspace(20, 44, 5), "kd": np.array([8.0]), "m2": np.array([0.9, 1.0, 1.1])},
+                           arrays, meta))
+    from spong_mj.explorer.views import diverged, plane_view
+
+    view = plane_view(m, "robust_fraction", {}, None)
+    assert (view.y, view.x) == ("kp", "kd") and view.diverged[:, 0].tolist() == [False, True, False, False, False]
+    assert (plane(m, "captured", {})[:2]) == ("kp", "m2")
+    np.testing.assert_array_equal(diverged(m, {}), status[:, 0, :] != 0)
+    cells = chosen_cells(m, ("kp", "kd"), 12)
+    assert cells and all(c["kd"] == 0 and 0 <= c["kp"] < 5 and 0 <= c["m2"] < 3 for c in cells)
+    assert {(c["kp"], c["m2"]) for c in cells if status[c["kp"], 0, c["m2"]]} == {(1, 0), (1, 1), (1, 2), (3, 2)}
 
 
 def test_two_maps_side_by_side_and_their_difference_with_the_disagreeing_cells_marked():
@@ -294,7 +375,8 @@ import numpy as np
 from bokeh.document import Document
 from spong_mj.explorer.cells import CellRunner
 from spong_mj.explorer.page import Page
-from spong_mj.explorer.views import View, cell_record, open_maps
+from spong_mj.explorer.links import View
+from spong_mj.explorer.views import cell_record, open_maps
 
 maps = open_maps(sys.argv[1:])
 page = Page(maps, CellRunner(maps, video=False), View()).attach(Document())
@@ -420,7 +502,8 @@ from bokeh.document import Document
 from spong_mj.core.namespace import NUMPY, Vec, namespace
 from spong_mj.explorer.cells import CellRunner
 from spong_mj.explorer.page import Page
-from spong_mj.explorer.views import View, open_maps
+from spong_mj.explorer.links import View
+from spong_mj.explorer.views import open_maps
 import spong_mj.control.laws, spong_mj.maps.analysis
 
 maps = open_maps([sys.argv[1]])

@@ -3,7 +3,7 @@
 Controls pick the map (or two side by side, or their difference), the variable and the value of every axis beyond
 the heatmap's two; a click on a cell re-simulates it on MuJoCo C (`spong_mj.explorer.cells`) and draws it in
 the time plots (up to MAX_RUNS overlaid), then plays its video; the view is kept in the page's URL
-(`spong_mj.explorer.views.View`), so a link reopens it.  Zooming into a big map fetches its finer cells.
+(`spong_mj.explorer.links.View`), so a link reopens it.  Zooming into a big map fetches its finer cells.
 """
 
 from __future__ import annotations
@@ -21,25 +21,25 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.text import ordinal
 from spong_mj.explorer.cells import CellRun, CellRunner, refusal
 from spong_mj.explorer.figures import RUN_COLORS, TRACES, Heatmap, trace_figures
+from spong_mj.explorer.links import View
 from spong_mj.explorer.views import (
     MAX_RUNS,
     MAX_VIEW_CELLS,
     TITLE,
     Map,
-    PlaneView,
-    View,
     difference,
+    difference_view,
     disagreeing,
-    grid,
+    index_ranges,
     label,
     limits,
     nearest,
-    plane,
     plane_axes,
     plane_limits,
+    plane_shape,
     plane_view,
     same_axes,
-    window,
+    slice_key,
 )
 
 MAX_MARKED = 5000  # disagreeing cells marked one by one (more: counted in the title)
@@ -177,27 +177,27 @@ class Page:
         if self.mode == "diff":
             a, b = self.maps[:2]
             try:
-                y, x, values = difference(a, b, self.variable, self.picks)
+                scale, (oy, ox, off) = self.difference_scale(a, b)
+                sight = ranges or (self.sight(0, a) if not reset_range else (None, None))
+                view = difference_view(a, b, self.variable, self.picks, scale, *sight)
             except InputError as error:
                 self.message.text = html.escape(str(error))
                 return
-            win = window(values.shape, *(ranges or (None, None)))
-            off = disagreeing(a, b, self.picks)
-            columns = {f"{b.name} − {a.name}": win.take(values), a.name: plane(a, self.variable, self.picks, win)[2],
-                       b.name: plane(b, self.variable, self.picks, win)[2]}
             title = (f"{b.name} − {a.name}, {label(self.variable)}: {int(off.sum())} of {off.size} cells disagree on"
                      " capture (x)")
-            view = PlaneView(y, x, win, win.take(values), limits(values), columns, None)
             self.heats[0].show(a, view, variable=self.variable, title=title, diff=True, reset_range=reset_range)
-            iy, ix = np.nonzero(win.take(off))
-            pts = [self.heats[0].page_point(a, y, x, win.y0 + i * win.step, win.x0 + j * win.step)
-                   for i, j in zip(iy[:MAX_MARKED], ix[:MAX_MARKED])]
+            win, pts = view.win, []
+            if (oy, ox) == (view.y, view.x):  # the verdicts' plane is the shown one (not a robust map's other slice)
+                iy, ix = np.nonzero(win.take(off))
+                pts = [self.heats[0].page_point(a, view.y, view.x, win.y0 + i * win.step, win.x0 + j * win.step)
+                       for i, j in zip(iy[:MAX_MARKED], ix[:MAX_MARKED])]
             self.heats[0].mark_disagreeing(pts)
         else:
             for k, m in enumerate(self.shown()):
                 if only is not None and k != only:
                     continue
-                view = plane_view(m, self.variable, self.picks, self.scale(m), *(ranges or (None, None)))
+                sight = ranges or (self.sight(k, m) if not reset_range else (None, None))
+                view = plane_view(m, self.variable, self.picks, self.scale(m), *sight)
                 step = view.win.step
                 coarse = f"; every {ordinal(step)} cell shown: zoom in for all" if step > 1 else ""
                 self.heats[k].show(m, view, variable=self.variable, title=f"{m.name}: {label(self.variable)}{coarse}",
@@ -208,22 +208,37 @@ class Page:
 
     def scale(self, m: Map) -> tuple[float, float] | None:
         """The colour scale of the variable's whole plane under the slice (read once per map, variable and slice)."""
-        key = (m.name, self.variable, tuple(sorted(self.picks.items())))
+        key = (m.name, self.variable, slice_key(m, self.variable, self.picks))
         if key not in self.scales:
             self.scales[key] = plane_limits(m, self.variable, self.picks)
         return self.scales[key]
+
+    def difference_scale(self, a: Map, b: Map):
+        """The colour scale of the whole difference and the cells whose verdicts differ (y, x, cells), read once per
+        variable and slice (InputError: maps that cannot be compared)."""
+        key = ("−", a.name, b.name, self.variable, tuple(sorted(self.picks.items())))
+        if key not in self.scales:
+            self.scales[key] = (limits(difference(a, b, self.variable, self.picks)[2]),
+                                disagreeing(a, b, self.picks))
+        return self.scales[key]
+
+    def sight(self, k: int, m: Map) -> tuple:
+        """The index ranges heatmap k shows of a big map (its finer cells: the page's zoom), else (None, None)."""
+        fig = self.heats[k].fig
+        y, x = plane_axes(m, m.dims[self.variable])
+        spans = (fig.x_range.start, fig.x_range.end), (fig.y_range.start, fig.y_range.end)
+        if np.prod(plane_shape(m, self.variable)) <= MAX_VIEW_CELLS or None in (*spans[0], *spans[1]):
+            return None, None
+        return index_ranges(m, y, x, *spans)
 
     def on_range(self, k: int, event) -> None:
         """A zoom or pan ended: send the finer cells of a big map's window."""
         m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
         y, x = plane_axes(m, m.dims[self.variable])
-        n = len(m.coords(y)) * len(m.coords(x))
-        if n <= MAX_VIEW_CELLS or None in (event.x0, event.x1, event.y0, event.y1):
+        if np.prod(plane_shape(m, self.variable)) <= MAX_VIEW_CELLS or None in (event.x0, event.x1, event.y0,
+                                                                                  event.y1):
             return
-        (cy, wy), (cx, wx) = grid(m.coords(y)), grid(m.coords(x))
-        rows = ((event.y0 - cy) / wy, (event.y1 - cy) / wy)
-        cols = ((event.x0 - cx) / wx, (event.x1 - cx) / wx)
-        self.draw(reset_range=False, only=k, ranges=(rows, cols))
+        self.draw(reset_range=False, only=k, ranges=index_ranges(m, y, x, (event.x0, event.x1), (event.y0, event.y1)))
 
     # --- clicks and runs --------------------------------------------------------------------------------------
 

@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Sequence
 from spong_mj.core.errors import InputError
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.explorer.cells import CellRunner
-from spong_mj.explorer.views import MAX_RUNS, TITLE, Map, View, open_maps, view_from_query
+from spong_mj.explorer.links import View, view_from_query
+from spong_mj.explorer.views import MAX_RUNS, TITLE, Map, open_maps
 
 if TYPE_CHECKING:
     from spong_mj.explorer.page import Page

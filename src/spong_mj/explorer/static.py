@@ -4,6 +4,7 @@ verdict (captured, not captured, diverged), re-simulated on MuJoCo C."""
 
 from __future__ import annotations
 
+import dataclasses
 import html
 from pathlib import Path
 
@@ -13,40 +14,55 @@ from spong_mj.core.errors import InputError
 from spong_mj.core.files import atomic_path, check_writable
 from spong_mj.core.options import Option, check_keywords, declare
 from spong_mj.core.text import ordinal
-from spong_mj.explorer.views import Map, diverged, label, marks, nearest, open_maps, plane, plane_limits, plane_view
+from spong_mj.explorer.views import (
+    Map,
+    diverged,
+    label,
+    limits,
+    marks,
+    nearest,
+    open_maps,
+    plane,
+    plane_limits,
+    plane_view,
+)
 
 MAX_STATIC_CELLS = 1_000_000  # cells a static file holds (a bigger plane is coarsened: the file stays small)
 
 
 def chosen_cells(m: Map, variable_plane: tuple[str, str], n: int, seed: int = 0) -> list[dict[str, int]]:
-    """Up to n cells of the plane (the other axes at index 0): the marked gains first, then in turn a
-    captured, a not-captured and a diverged cell drawn at random (seeded), as long as there are such cells."""
-    y, x = variable_plane
+    """Up to n cells (the other axes at index 0): the marked gains of the plane first, then in turn a captured, a
+    not-captured and a diverged cell drawn at random (seeded) from the plane of the verdicts (captured's and status's,
+    of the first plant of a robust map: the plant run), as long as there are such cells."""
     picked: list[dict[str, int]] = []
 
-    def add(iy: int, ix: int) -> None:
+    def add(axes: tuple[str, str], iy: int, ix: int) -> None:
         index = {a: 0 for a in m.axes}
-        index[y] = int(iy)
-        if x in index:  # not PAD
-            index[x] = int(ix)
+        index[axes[0]] = int(iy)
+        if axes[1] in index:  # not PAD
+            index[axes[1]] = int(ix)
         if index not in picked and len(picked) < n:
             picked.append(index)
 
+    y, x = variable_plane
     for _, points, _ in marks(m):
         for kp, kd in points:
             iy, ix = nearest(m.coords(y), kp), nearest(m.coords(x), kd)
             if iy is not None and ix is not None:
-                add(iy, ix)
+                add((y, x), iy, ix)
+    if "captured" not in m.variables:
+        return picked
     rng = np.random.default_rng(seed)
-    captured = plane(m, "captured", {})[2] > 0 if "captured" in m.variables else None
-    bad = diverged(m, {})
-    bands = [] if captured is None else [captured & ~bad, ~captured & ~bad, bad]
-    pools = [list(zip(*np.nonzero(b))) for b in bands]
+    cy, cx, captured = plane(m, "captured", {})
+    captured = captured > 0
+    bad = diverged(m, {}, dims=m.dims["captured"])
+    bad = np.zeros_like(captured) if bad is None else bad
+    pools = [list(zip(*np.nonzero(b))) for b in (captured & ~bad, ~captured & ~bad, bad)]
     pools = [[pool[i] for i in rng.permutation(len(pool))] for pool in pools]
     while len(picked) < n and any(pools):
         for pool in pools:
             if pool:
-                add(*pool.pop())
+                add((cy, cx), *pool.pop())
     return picked
 
 
@@ -76,7 +92,9 @@ def explore_static(maps, out: str | Path, *, variable: str | None = None, cells:
     if variable not in m.variables:
         raise InputError(f"variable {variable!r}: allowed {', '.join(m.variables)}", options=("variable",),
                          context="explore_static")
-    view = plane_view(m, variable, {}, plane_limits(m, variable, {}), max_cells=MAX_STATIC_CELLS)
+    view = plane_view(m, variable, {}, None, max_cells=MAX_STATIC_CELLS)
+    scale = limits(view.values) if view.win.step == 1 else plane_limits(m, variable, {})  # the whole plane's
+    view = dataclasses.replace(view, limits=scale)
     y, x = view.y, view.x
     heat = Heatmap("heatmap")
     coarse = f"; every {ordinal(view.win.step)} cell" if view.win.step > 1 else ""

@@ -1,5 +1,6 @@
 """What the explorer shows of a map, in NumPy: its variables, the plane of one variable under the chosen
-slice, a coarsened window of a big plane, the cell under a point, two maps' difference and the view in a URL.
+slice, a coarsened window of a big plane, the cell under a point and two maps' difference (the view in a URL:
+`spong_mj.explorer.links`).
 
 Nothing here knows the browser: the page (`spong_mj.explorer.page`) and the static export draw what these
 functions return, and the tests check them without a browser.
@@ -9,12 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import itertools
 import math
 import os
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
-from urllib.parse import parse_qs, urlencode
 
 import numpy as np
 
@@ -188,20 +187,27 @@ def plane_shape(m: Map, variable: str) -> tuple[int, int]:
 
 def diverged(m: Map, picks: Mapping[str, int], win: Window | None = None,
              dims: Sequence[str] | None = None) -> np.ndarray | None:
-    """Cells of the plane (its window) whose run diverged or met a non-finite torque, for a variable over `dims`
-    (None: status's): where it lacks some of status's axes (a robust map's fraction), the cells where every value
-    of those diverged, as the PNG marks them.  None: a map without status, or a plane on other axes."""
+    """Cells of the plane (its window) of a variable over `dims` (None: status's) whose run diverged or met a
+    non-finite torque; where it lacks some of status's axes (a robust map's fraction), the cells where every value
+    of those diverged, as the PNG marks them.  None: a map without status, or a plane status is not over."""
     if "status" not in m.variables:
         return None
-    codes = {name: int(code) for code, name in m.attrs.get("status_codes", {"0": "completed"}).items()}
+    completed = {name: int(code) for code, name in m.attrs.get("status_codes", {"0": "completed"}).items()}.get(
+        "completed", 0)
     status_dims = m.dims["status"]
     dims = status_dims if dims is None else tuple(dims)
-    if plane_axes(m, dims) != plane_axes(m, status_dims):
+    y, x = plane_axes(m, dims)
+    if y not in status_dims or x not in (*status_dims, PAD):
         return None
+    rows, cols = (slice(win.y0, win.y1, win.step), slice(win.x0, win.x1, win.step)) if win else (slice(None),) * 2
     lacking = [d for d in status_dims if d not in dims]
-    every = itertools.product(*(range(len(m.coords(d))) for d in lacking))
-    return np.logical_and.reduce([plane(m, "status", {**picks, **dict(zip(lacking, k))}, win)[2]
-                                  != codes.get("completed", 0) for k in every])
+    index = tuple(rows if d == y else cols if d == x else slice(None) if d in lacking else int(picks.get(d, 0))
+                  for d in status_dims)
+    kept = [d for d in status_dims if d in (y, x) or d in lacking]  # the read's axes, in order
+    bad = (np.asarray(m.read("status", index)) != completed).all(axis=tuple(kept.index(d) for d in lacking))
+    if x == PAD:
+        return bad[:, None]
+    return bad.T if status_dims.index(y) > status_dims.index(x) else bad
 
 
 def limits(values: np.ndarray) -> tuple[float, float] | None:
@@ -308,73 +314,54 @@ def same_axes(a: Map, b: Map) -> bool:
     return a.axes == b.axes and all(np.array_equal(a.coords(k), b.coords(k)) for k in a.axes)
 
 
-def difference(a: Map, b: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
-    """(y, x, b - a) of a variable both maps have, on the same axes (else InputError); captured: -1, 0, 1."""
+def check_comparable(a: Map, b: Map, variable: str) -> None:
+    """Refuse (InputError) a difference of maps on other axes, or of a variable the second map lacks."""
     if not same_axes(a, b):
         raise InputError(f"explore: {a.name} and {b.name} have different axes; their difference needs the same")
     if variable not in b.variables:
         raise InputError(f"explore: {b.name} has no variable {variable!r}")
+
+
+def difference(a: Map, b: Map, variable: str, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
+    """(y, x, b - a) of a variable both maps have, on the same axes (else InputError); captured: -1, 0, 1."""
+    check_comparable(a, b, variable)
     y, x, va = plane(a, variable, picks)
     return y, x, plane(b, variable, picks)[2] - va
 
 
-def disagreeing(a: Map, b: Map, picks: Mapping[str, int]) -> np.ndarray:
-    """Cells of the plane where the two maps' capture verdicts differ (robust maps: their captured share)."""
+def difference_view(a: Map, b: Map, variable: str, picks: Mapping[str, int], scale: tuple[float, float] | None,
+                    rows=None, cols=None) -> PlaneView:
+    """The heatmap of b - a (as plane_view; the hover: the difference and each map's value), the window alone
+    read."""
+    check_comparable(a, b, variable)
+    y, x = plane_axes(a, a.dims[variable])
+    win = window(plane_shape(a, variable), rows, cols)
+    va, vb = plane(a, variable, picks, win)[2], plane(b, variable, picks, win)[2]
+    return PlaneView(y, x, win, vb - va, scale, {f"{b.name} − {a.name}": vb - va, a.name: va, b.name: vb}, None)
+
+
+def disagreeing(a: Map, b: Map, picks: Mapping[str, int]) -> tuple[str, str, np.ndarray]:
+    """(y, x, cells) of the plane where the two maps' capture verdicts differ (robust maps: their captured share)."""
     variable = "robust_fraction" if "robust_fraction" in a.variables else "captured"
     if variable not in a.variables or variable not in b.variables:
-        return np.zeros(plane(a, a.variables[0], picks)[2].shape, bool)
-    return plane(a, variable, picks)[2] != plane(b, variable, picks)[2]
+        y, x, values = plane(a, a.variables[0], picks)
+        return y, x, np.zeros(values.shape, bool)
+    y, x, va = plane(a, variable, picks)
+    return y, x, va != plane(b, variable, picks)[2]
+
+
+def slice_key(m: Map, variable: str, picks: Mapping[str, int]) -> tuple[int, ...]:
+    """The indices of the slice a variable's plane is taken at (its axes beyond the plane's)."""
+    plane_of = plane_axes(m, m.dims[variable])
+    return tuple(int(picks.get(d, 0)) for d in m.dims[variable] if d not in plane_of)
+
+
+def index_ranges(m: Map, y: str, x: str, xs: tuple[float, float], ys: tuple[float, float]):
+    """(rows, cols): the index ranges of a plane in sight of page ranges xs, ys (as `window` takes them)."""
+    (cy, wy), (cx, wx) = grid(m.coords(y)), grid(m.coords(x))
+    return ((ys[0] - cy) / wy, (ys[1] - cy) / wy), ((xs[0] - cx) / wx, (xs[1] - cx) / wx)
 
 
 def marks(m: Map) -> list[tuple[str, list[tuple[float, float]], str]]:
     """The paper's and the documented gains that lie on a Sigma1 (kp, kd) map: (label, [(kp, kd)], colour)."""
     return gain_marks(m.attrs, m.axis_values) if not m.score_map else []
-
-
-# --- the view in a URL ---------------------------------------------------------------------------------
-
-@dataclasses.dataclass(frozen=True)
-class View:
-    """What the page shows: map (an index, or 'side' / 'diff' with two maps), variable, the slice's indices,
-    the clicked cells' indices (each a tuple over the map's axes, oldest first)."""
-
-    map: str = "0"
-    variable: str | None = None
-    picks: tuple[tuple[str, int], ...] = ()
-    cells: tuple[tuple[int, ...], ...] = ()
-
-    def query(self) -> str:
-        """The URL's query string of this view ('?map=0&var=t_capture&at=m2:1&cell=6,14')."""
-        items = [("map", self.map)] + ([("var", self.variable)] if self.variable else [])
-        items += [("at", f"{a}:{k}") for a, k in self.picks]
-        items += [("cell", ",".join(map(str, c))) for c in self.cells]
-        return "?" + urlencode(items)
-
-
-def view_from_query(arguments: Mapping[str, Sequence], maps: Sequence[Map], max_cells: int) -> View:
-    """The view a URL asks for (Bokeh's request arguments or parse_qs of a query), keeping only what names
-    the served maps' variables, axes and cells: anything else is dropped, never read as a path."""
-    def text(values) -> list[str]:
-        return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
-
-    modes = [str(i) for i in range(len(maps))] + (["side", "diff"] if len(maps) > 1 else [])
-    which = next((v for v in text(arguments.get("map", [])) if v in modes), "0")
-    first = maps[0 if which in ("side", "diff") else int(which)]
-    variable = next((v for v in text(arguments.get("var", [])) if v in first.variables), None)
-    picks = []
-    for item in text(arguments.get("at", [])):
-        axis, _, k = item.partition(":")
-        if axis in first.axes and k.isdigit() and int(k) < len(first.coords(axis)):
-            picks.append((axis, int(k)))
-    cells = []
-    for item in text(arguments.get("cell", []))[:max_cells]:
-        parts = item.split(",")
-        if len(parts) == len(first.axes) and all(p.isdigit() for p in parts):
-            idx = tuple(int(p) for p in parts)
-            if all(k < len(first.coords(a)) for a, k in zip(first.axes, idx)):
-                cells.append(idx)
-    return View(which, variable, tuple(picks), tuple(cells))
-
-
-def parse_query(query: str) -> dict[str, list[str]]:
-    return parse_qs(query.lstrip("?"))
