@@ -222,23 +222,21 @@ class Page:
                                 disagreeing(a, b, self.picks))
         return self.scales[key]
 
-    def sight(self, k: int, m: Map) -> tuple:
-        """The index ranges heatmap k shows of a big map (its finer cells: the page's zoom), else (None, None)."""
+    def sight(self, k: int, m: Map, spans=None) -> tuple:
+        """The index ranges heatmap k shows of a big map (its finer cells) in page ranges spans ((x0, x1), (y0, y1);
+        None: the figure's, the page's zoom), else (None, None)."""
         fig = self.heats[k].fig
-        y, x = plane_axes(m, m.dims[self.variable])
-        spans = (fig.x_range.start, fig.x_range.end), (fig.y_range.start, fig.y_range.end)
+        spans = spans or ((fig.x_range.start, fig.x_range.end), (fig.y_range.start, fig.y_range.end))
         if np.prod(plane_shape(m, self.variable)) <= MAX_VIEW_CELLS or None in (*spans[0], *spans[1]):
             return None, None
-        return index_ranges(m, y, x, *spans)
+        return index_ranges(m, *plane_axes(m, m.dims[self.variable]), *spans)
 
     def on_range(self, k: int, event) -> None:
         """A zoom or pan ended: send the finer cells of a big map's window."""
         m = self.maps[0] if self.mode == "diff" else self.shown()[min(k, len(self.shown()) - 1)]
-        y, x = plane_axes(m, m.dims[self.variable])
-        if np.prod(plane_shape(m, self.variable)) <= MAX_VIEW_CELLS or None in (event.x0, event.x1, event.y0,
-                                                                                  event.y1):
-            return
-        self.draw(reset_range=False, only=k, ranges=index_ranges(m, y, x, (event.x0, event.x1), (event.y0, event.y1)))
+        ranges = self.sight(k, m, ((event.x0, event.x1), (event.y0, event.y1)))
+        if ranges != (None, None):
+            self.draw(reset_range=False, only=k, ranges=ranges)
 
     # --- clicks and runs --------------------------------------------------------------------------------------
 

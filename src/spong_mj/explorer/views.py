@@ -166,18 +166,28 @@ def plane(m: Map, variable: str, picks: Mapping[str, int], win: Window | None = 
     t_capture: NaN where not captured, as in the PNG."""
     if variable not in m.variables:
         raise InputError(f"explore: {m.name} has no variable {variable!r}; allowed: {', '.join(m.variables)}")
-    dims = m.dims[variable]
-    y, x = plane_axes(m, dims)
-    rows, cols = (slice(win.y0, win.y1, win.step), slice(win.x0, win.x1, win.step)) if win else (slice(None),) * 2
-    index = tuple(rows if d == y else cols if d == x else int(picks.get(d, 0)) for d in dims)
-    values = np.asarray(m.read(variable, index), float)  # only the plane's window is read
-    if x == PAD:
-        values = values[:, None]
-    elif dims.index(y) > dims.index(x):
-        values = values.T
+    y, x = plane_axes(m, m.dims[variable])
+    values = _read_plane(m, variable, (y, x), picks, win).astype(float)
     if variable == "t_capture" and "captured" in m.variables:
         values = np.where(plane(m, "captured", picks, win)[2] > 0, values, np.nan)
     return y, x, values
+
+
+def _read_plane(m: Map, variable: str, plane_of: tuple[str, str], picks: Mapping[str, int], win: Window | None,
+                every: Sequence[str] = ()) -> np.ndarray:
+    """A variable's values on the plane (y, x) (its window alone read; x PAD: one column), axes (y, x, *every): the
+    axes `every` whole, the others at the indices `picks` (default 0)."""
+    y, x = plane_of
+    rows, cols = win.slices() if win else (slice(None), slice(None))
+    dims = m.dims[variable]
+    index = tuple(rows if d == y else cols if d == x else slice(None) if d in every else int(picks.get(d, 0))
+                  for d in dims)
+    values = np.asarray(m.read(variable, index))
+    kept = [d for d in dims if d in plane_of or d in every]  # the read's axes, in order
+    if x == PAD:
+        kept.insert(kept.index(y) + 1, PAD)
+        values = np.expand_dims(values, kept.index(PAD))
+    return np.moveaxis(values, (kept.index(y), kept.index(x)), (0, 1))
 
 
 def plane_shape(m: Map, variable: str) -> tuple[int, int]:
@@ -199,15 +209,9 @@ def diverged(m: Map, picks: Mapping[str, int], win: Window | None = None,
     y, x = plane_axes(m, dims)
     if y not in status_dims or x not in (*status_dims, PAD):
         return None
-    rows, cols = (slice(win.y0, win.y1, win.step), slice(win.x0, win.x1, win.step)) if win else (slice(None),) * 2
     lacking = [d for d in status_dims if d not in dims]
-    index = tuple(rows if d == y else cols if d == x else slice(None) if d in lacking else int(picks.get(d, 0))
-                  for d in status_dims)
-    kept = [d for d in status_dims if d in (y, x) or d in lacking]  # the read's axes, in order
-    bad = (np.asarray(m.read("status", index)) != completed).all(axis=tuple(kept.index(d) for d in lacking))
-    if x == PAD:
-        return bad[:, None]
-    return bad.T if status_dims.index(y) > status_dims.index(x) else bad
+    bad = _read_plane(m, "status", (y, x), picks, win, lacking) != completed
+    return bad.all(axis=tuple(range(2, bad.ndim)))
 
 
 def limits(values: np.ndarray) -> tuple[float, float] | None:
@@ -259,8 +263,11 @@ class Window:
     x1: int
     step: int
 
+    def slices(self) -> tuple[slice, slice]:
+        return slice(self.y0, self.y1, self.step), slice(self.x0, self.x1, self.step)
+
     def take(self, values: np.ndarray) -> np.ndarray:
-        return values[self.y0:self.y1:self.step, self.x0:self.x1:self.step]
+        return values[self.slices()]
 
 
 def window(shape: tuple[int, int], rows: tuple[float, float] | None = None, cols: tuple[float, float] | None = None,
